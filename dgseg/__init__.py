@@ -1,0 +1,7 @@
+"""dgseg: size and density segregation in granular chute flows.
+
+Upwind discontinuous Galerkin solver for the mixture theory of Tunuguntla, Bokhove & Thornton
+(2014), its exact solutions, and a spring-dashpot particle model to check the no-segregation line.
+"""
+
+__version__ = "0.1.0"

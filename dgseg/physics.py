@@ -1,0 +1,239 @@
+"""Physics of the segregation law: flux functions, velocity profiles and the psi <-> z maps.
+
+Pure functions over numpy arrays; nothing here knows about meshes or case files.  Symbols follow
+Tunuguntla, Bokhove & Thornton (2014) (TBT14) and ``shared/REFERENCE.md``:
+
+* ``k = s**a`` with ``s`` the size ratio and ``a`` the pressure-scaling exponent,
+* ``F(phi) = phi (1 - phi) / (phi + (1 - phi) k)``                         TBT14 (2.9)
+* ``F'(phi) = (k (1 - phi)**2 - phi**2) / (phi + (1 - phi) k)**2``         TBT14 (3.2)
+* Gray & Thornton (2005): ``k = 1``, ``F = phi (1 - phi)``.
+* Bagnold shear rate, TBT14 (3.12): ``F_B(phi) = phi (1 - phi) / (phi + (1 - phi) k)**2`` with the
+  z-dependent segregation number ``S(z) = (s**a - r) M sqrt(1 - z)``.
+
+The z-flux of the conservation law is ``-S F(phi)`` (species 1 sinks where ``S > 0``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+# --------------------------------------------------------------------------------------------
+# Flux models
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SegregationFlux:
+    """The rational flux ``F(phi) = phi (1 - phi) / (phi + (1 - phi) k)`` of TBT14 (2.9).
+
+    ``k = s**a``; ``k = 1`` is Gray & Thornton's ``phi (1 - phi)``.  ``F`` is strictly concave for
+    every ``k > 0`` (``F'' = -2k / D**3``), ``F(0) = F(1) = 0``, ``F'(0) = 1/k``, ``F'(1) = -1``.
+    """
+
+    k: float = 1.0
+
+    def F(self, phi: ArrayLike) -> Array:
+        """Flux, TBT14 (2.9)."""
+        phi = np.asarray(phi, dtype=float)
+        return phi * (1.0 - phi) / (phi + (1.0 - phi) * self.k)
+
+    def dF(self, phi: ArrayLike) -> Array:
+        """Derivative, TBT14 (3.2) (with the REFERENCE.md sign)."""
+        phi = np.asarray(phi, dtype=float)
+        d = phi + (1.0 - phi) * self.k
+        return (self.k * (1.0 - phi) ** 2 - phi**2) / d**2
+
+    @property
+    def phi_max(self) -> float:
+        """Location of the maximum of F: ``sqrt(k) / (1 + sqrt(k))``."""
+        r = math.sqrt(self.k)
+        return r / (1.0 + r)
+
+    @property
+    def max_abs_dF(self) -> float:
+        """``max |F'|`` on [0, 1]; F' decreases monotonically from 1/k to -1."""
+        return max(1.0 / self.k, 1.0)
+
+    def critical_point(self, c: ArrayLike) -> Array:
+        """Solve ``F'(phi) = c`` for phi in [0, 1] (NaN where ``c`` is outside ``[-1, 1/k]``).
+
+        ``k (1-phi)^2 - phi^2 - c (k + (1-k) phi)^2 = 0`` is a quadratic in phi; F' is monotone, so
+        exactly one root lies in [0, 1] when ``-1 <= c <= 1/k``.  The root is taken in the
+        cancellation-free form ``2C / (-B -+ sqrt(B^2 - 4AC))`` (A may vanish, e.g. k = 1).
+        """
+        c = np.asarray(c, dtype=float)
+        k = self.k
+        A = (k - 1.0) - c * (1.0 - k) ** 2
+        B = -2.0 * k * (1.0 + c * (1.0 - k))
+        C = k * (1.0 - c * k)
+        disc = np.sqrt(np.maximum(B * B - 4.0 * A * C, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # B < 0 for c >= -1/(1-k) ... use the sign-aware pair of roots and keep the one in [0,1]
+            q = -0.5 * (B + np.copysign(disc, B))
+            r1 = C / q
+            r2 = np.where(A != 0.0, q / A, np.nan)
+        ok1 = (r1 >= -1e-14) & (r1 <= 1.0 + 1e-14)
+        root = np.where(ok1, r1, r2)
+        inside = (c >= -1.0) & (c <= 1.0 / k)
+        return np.where(inside, np.clip(root, 0.0, 1.0), np.nan)
+
+
+@dataclass(frozen=True)
+class BagnoldSegregationFlux:
+    """The Bagnold-shear-rate flux of TBT14 (3.12): ``F_B = phi (1 - phi) / (phi + (1-phi) k)**2``.
+
+    The local mean grain size enters the shear rate, hence the squared denominator.  ``F_B`` is
+    unimodal on [0, 1] with its maximum at ``phi = k / (1 + k)`` (the numerator of ``F_B'`` is
+    ``k - (1 + k) phi``), ``F_B'(0) = 1/k**2`` and ``F_B'(1) = -1``.
+    """
+
+    k: float = 1.0
+
+    def F(self, phi: ArrayLike) -> Array:
+        """Flux of TBT14 (3.12) without the factor ``(s^a - r) M sqrt(1 - z)``."""
+        phi = np.asarray(phi, dtype=float)
+        d = phi + (1.0 - phi) * self.k
+        return phi * (1.0 - phi) / d**2
+
+    def dF(self, phi: ArrayLike) -> Array:
+        """``F_B' = (k - (1 + k) phi) / D**3``."""
+        phi = np.asarray(phi, dtype=float)
+        d = phi + (1.0 - phi) * self.k
+        return (self.k - (1.0 + self.k) * phi) / d**3
+
+    @property
+    def phi_max(self) -> float:
+        """Location of the maximum of F_B: ``k / (1 + k)``."""
+        return self.k / (1.0 + self.k)
+
+    @property
+    def max_abs_dF(self) -> float:
+        """``max |F_B'|`` on [0, 1]: the extremes of F_B' lie at the ends or at the inflection.
+
+        ``F_B'' = 2 (1 - k) (k - ... ) / D**4`` changes sign only for k > 1 ... we take the maximum
+        over a fine grid plus the end values, times a 1 % safety margin (the time step only needs an
+        upper bound).
+        """
+        phi = np.linspace(0.0, 1.0, 2001)
+        return 1.01 * float(np.max(np.abs(self.dF(phi))))
+
+    def critical_point(self, c: ArrayLike) -> Array:
+        """Only ``c = 0`` is needed on axis-aligned faces: the maximum ``k / (1 + k)``."""
+        c = np.asarray(c, dtype=float)
+        if np.any(c != 0.0):
+            raise NotImplementedError("BagnoldSegregationFlux.critical_point: only c = 0")
+        return np.full(c.shape, self.phi_max)
+
+
+FluxModel = SegregationFlux | BagnoldSegregationFlux
+
+
+def make_flux(flux: str, k: float, shear_rate: str = "constant") -> FluxModel:
+    """Flux model for the case keys ``mixture.flux`` and ``flow.shear_rate``."""
+    kk = 1.0 if flux == "gray-thornton" else k
+    if shear_rate == "bagnold":
+        return BagnoldSegregationFlux(kk)
+    return SegregationFlux(kk)
+
+
+# --------------------------------------------------------------------------------------------
+# Velocity profiles and the depth-integrated coordinate psi (TBT14 (3.4), (3.10))
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LinearShear:
+    """``u = alpha + 2 (1 - alpha) z``, depth average 1; ``psi = alpha z + (1 - alpha) z**2``."""
+
+    alpha: float = 0.0
+
+    @property
+    def u_max(self) -> float:
+        """Largest speed over the depth, ``max(alpha, 2 - alpha)``."""
+        return max(self.alpha, 2.0 - self.alpha)
+
+    def u(self, z: ArrayLike) -> Array:
+        """Downslope velocity."""
+        z = np.asarray(z, dtype=float)
+        return self.alpha + 2.0 * (1.0 - self.alpha) * z
+
+    def psi(self, z: ArrayLike) -> Array:
+        """Depth-integrated velocity ``int_0^z u``, TBT14 (3.4)."""
+        z = np.asarray(z, dtype=float)
+        return self.alpha * z + (1.0 - self.alpha) * z * z
+
+    def z_of_psi(self, psi: ArrayLike) -> Array:
+        """Inverse of psi, TBT14 (3.10), in the cancellation-free form ``2 psi/(alpha + sqrt(.))``."""
+        psi = np.asarray(psi, dtype=float)
+        a = self.alpha
+        root = np.sqrt(np.maximum(a * a + 4.0 * (1.0 - a) * psi, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = np.where(a + root > 0.0, 2.0 * psi / (a + root), 0.0)
+        return z
+
+
+@dataclass(frozen=True)
+class BagnoldProfile:
+    """``u = (5/3)(1 - (1 - z)**1.5)``; ``psi = (5/3) z - (2/3)(1 - (1 - z)**2.5)``, ``psi(1) = 1``."""
+
+    @property
+    def u_max(self) -> float:
+        """Surface speed 5/3."""
+        return 5.0 / 3.0
+
+    def u(self, z: ArrayLike) -> Array:
+        """Downslope velocity."""
+        z = np.asarray(z, dtype=float)
+        return (5.0 / 3.0) * (1.0 - (1.0 - z) ** 1.5)
+
+    def psi(self, z: ArrayLike) -> Array:
+        """Depth-integrated velocity ``int_0^z u``."""
+        z = np.asarray(z, dtype=float)
+        return (5.0 / 3.0) * z - (2.0 / 3.0) * (1.0 - (1.0 - z) ** 2.5)
+
+    def z_of_psi(self, psi: ArrayLike) -> Array:
+        """Numerical inverse of psi (safeguarded Newton on [0, 1]; |psi(z) - psi| < 1e-14)."""
+        psi = np.clip(np.asarray(psi, dtype=float), 0.0, 1.0)
+        lo = np.zeros_like(psi)
+        hi = np.ones_like(psi)
+        # psi is convex near the base (u(0) = 0), so start from the small-z expansion
+        # psi ~ (5/4) z**2 and from the surface expansion 1 - psi ~ (5/3)(1 - z).
+        z = np.where(psi < 0.5, np.sqrt(psi / 1.25), 1.0 - (1.0 - psi) * 0.6)
+        z = np.clip(z, 0.0, 1.0)
+        for _ in range(100):
+            f = self.psi(z) - psi
+            lo = np.where(f < 0.0, z, lo)
+            hi = np.where(f > 0.0, z, hi)
+            du = self.u(z)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                zn = z - f / du
+            bad = ~np.isfinite(zn) | (zn <= lo) | (zn >= hi)
+            zn = np.where(bad, 0.5 * (lo + hi), zn)
+            if np.all(np.abs(zn - z) <= 1e-16 + 1e-15 * np.abs(z)):
+                z = zn
+                break
+            z = zn
+        return z
+
+
+VelocityProfile = LinearShear | BagnoldProfile
+
+
+def make_velocity(velocity: str, alpha: float = 0.0) -> VelocityProfile:
+    """Velocity profile for the case key ``flow.velocity``."""
+    if velocity == "bagnold":
+        return BagnoldProfile()
+    return LinearShear(alpha)
+
+
+def bagnold_S(z: ArrayLike, s: float, r: float, a: float, M: float) -> Array:
+    """z-dependent segregation number of TBT14 (3.12): ``(s**a - r) M sqrt(1 - z)``."""
+    z = np.asarray(z, dtype=float)
+    return (s**a - r) * M * np.sqrt(np.maximum(1.0 - z, 0.0))
