@@ -170,7 +170,11 @@ class LinearShear:
         return self.alpha * z + (1.0 - self.alpha) * z * z
 
     def z_of_psi(self, psi: ArrayLike) -> Array:
-        """Inverse of psi, TBT14 (3.10), in the cancellation-free form ``2 psi/(alpha + sqrt(.))``."""
+        """Inverse of psi, TBT14 (3.10), as ``2 psi / (alpha + sqrt(.))`` (no cancellation).
+
+        The same expression covers alpha = 1 (plug flow, ``z = psi``) and alpha = 0
+        (``z = sqrt(psi)``); round trip exact to 1e-15 (tests/test_exact.py checks 1e-12).
+        """
         psi = np.asarray(psi, dtype=float)
         a = self.alpha
         root = np.sqrt(np.maximum(a * a + 4.0 * (1.0 - a) * psi, 0.0))
@@ -194,33 +198,76 @@ class BagnoldProfile:
         return (5.0 / 3.0) * (1.0 - (1.0 - z) ** 1.5)
 
     def psi(self, z: ArrayLike) -> Array:
-        """Depth-integrated velocity ``int_0^z u``."""
+        """Depth-integrated velocity ``int_0^z u``, to a few ulp relative for every z in [0, 1].
+
+        The closed form ``(5/3) z - (2/3)(1 - (1 - z)**2.5)`` cancels near the base, where
+        ``psi ~ (5/4) z**2`` (at z = 1e-10 it returns rounding noise of size 1e-16 instead of
+        1.25e-20, so the inverse was off by 1e-8).  For |z| < 0.1 the binomial series
+        ``(2/3) sum_{n>=2} C(5/2, n) (-z)**n`` is summed instead (no cancellation: the terms
+        for n >= 3 all have the same sign and fall by at least 10x each).
+        """
         z = np.asarray(z, dtype=float)
-        return (5.0 / 3.0) * z - (2.0 / 3.0) * (1.0 - (1.0 - z) ** 2.5)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            direct = (5.0 / 3.0) * z + (2.0 / 3.0) * np.expm1(2.5 * np.log1p(-z))
+        small = np.abs(z) < _BAGNOLD_SERIES_ZMAX
+        if not np.any(small):
+            return direct
+        zs = np.where(small, z, 0.0)
+        acc = np.zeros_like(zs)
+        for c in _BAGNOLD_PSI_SERIES[::-1]:  # Horner in z over n = 2, 3, ...
+            acc = acc * zs + c
+        return np.where(small, acc * zs * zs, direct)
+
+    @staticmethod
+    def _dpsi(z: Array) -> Array:
+        """``u(z)`` in the cancellation-free form ``-(5/3) expm1(1.5 log1p(-z))``."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return -(5.0 / 3.0) * np.expm1(1.5 * np.log1p(-z))
 
     def z_of_psi(self, psi: ArrayLike) -> Array:
-        """Numerical inverse of psi (safeguarded Newton on [0, 1]; |psi(z) - psi| < 1e-14)."""
+        """Numerical inverse of psi: safeguarded Newton on [0, 1].
+
+        ``|z_of_psi(psi(z)) - z| < 1e-15`` and ``|psi(z_of_psi(p)) - p| < 1e-15`` over [0, 1]
+        (tests/test_exact.py checks 1e-12).  Start from the expansions ``psi ~ (5/4) z**2`` at the
+        base and ``1 - psi ~ (5/3)(1 - z)`` at the surface; a Newton step leaving the current
+        bracket falls back to bisection.
+        """
         psi = np.clip(np.asarray(psi, dtype=float), 0.0, 1.0)
         lo = np.zeros_like(psi)
         hi = np.ones_like(psi)
-        # psi is convex near the base (u(0) = 0), so start from the small-z expansion
-        # psi ~ (5/4) z**2 and from the surface expansion 1 - psi ~ (5/3)(1 - z).
         z = np.where(psi < 0.5, np.sqrt(psi / 1.25), 1.0 - (1.0 - psi) * 0.6)
         z = np.clip(z, 0.0, 1.0)
-        for _ in range(100):
+        for _ in range(60):
             f = self.psi(z) - psi
             lo = np.where(f < 0.0, z, lo)
             hi = np.where(f > 0.0, z, hi)
-            du = self.u(z)
             with np.errstate(divide="ignore", invalid="ignore"):
-                zn = z - f / du
-            bad = ~np.isfinite(zn) | (zn <= lo) | (zn >= hi)
+                zn = z - f / self._dpsi(z)
+            bad = ~np.isfinite(zn) | (zn < lo) | (zn > hi)
             zn = np.where(bad, 0.5 * (lo + hi), zn)
-            if np.all(np.abs(zn - z) <= 1e-16 + 1e-15 * np.abs(z)):
-                z = zn
-                break
+            done = np.all(np.abs(zn - z) <= 4e-16 * np.abs(z)) or np.all(f == 0.0)
             z = zn
-        return z
+            if done:
+                break
+        return np.where(psi == 0.0, 0.0, np.where(psi == 1.0, 1.0, z))
+
+
+# psi(z) = sum_{n>=2} c_n z**n near the base: c_n = (2/3) C(5/2, n) (-1)**n; 30 terms reach
+# 1e-30 relative at |z| = 0.1.
+_BAGNOLD_SERIES_ZMAX = 0.1
+
+
+def _bagnold_series(nterms: int = 30) -> tuple[float, ...]:
+    coeffs = []
+    binom = 1.0
+    for n in range(1, nterms + 2):
+        binom *= (2.5 - (n - 1)) / n  # C(5/2, n)
+        if n >= 2:
+            coeffs.append((2.0 / 3.0) * binom * (-1.0) ** n)
+    return tuple(coeffs)
+
+
+_BAGNOLD_PSI_SERIES = _bagnold_series()
 
 
 VelocityProfile = LinearShear | BagnoldProfile
