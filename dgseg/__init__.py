@@ -5,3 +5,9 @@ Upwind discontinuous Galerkin solver for the mixture theory of Tunuguntla, Bokho
 """
 
 __version__ = "0.1.0"
+
+from .case import Case  # noqa: E402
+from .errors import CaseError  # noqa: E402
+from .solve import Result, run  # noqa: E402
+
+__all__ = ["Case", "CaseError", "Result", "run", "__version__"]

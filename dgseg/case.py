@@ -1,0 +1,371 @@
+"""Case files: parse and validate, the one place for every key, its default and its range.
+
+A case is a TOML file (``tomllib``) or the same nested dict in Python.  Validation happens before
+any work starts and stops at the first problem with a :class:`dgseg.errors.CaseError` that
+names the key, the value and what is allowed.  ``docs/case-format.md`` documents every key;
+``tests/test_case.py`` checks that the two agree.
+
+``kind = "dpm"`` and ``kind = "sweep"`` cases belong to the particle model and are validated by
+``dgseg.dpm``; only their top-level keys are looked at here.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import CaseError, unknown_key_error
+
+REQUIRED = object()  # marker: the key has no default
+ABSENT = object()  # marker: optional key without a default (absent from the resolved case)
+
+
+@dataclass(frozen=True)
+class Key:
+    """One case key: its type, default and allowed values or range."""
+
+    kind: str  # "str", "float", "int", "choice"
+    default: Any = REQUIRED
+    choices: tuple[str, ...] = ()
+    lo: float = -math.inf
+    hi: float = math.inf
+    lo_open: bool = False
+    hi_open: bool = False
+    doc: str = ""
+
+    def allowed(self) -> str:
+        """Human description of the allowed values."""
+        if self.kind == "choice":
+            return "one of " + ", ".join(f'"{c}"' for c in self.choices)
+        if self.kind == "str":
+            return "a string"
+        what = "an integer" if self.kind == "int" else "a number"
+        lo = "" if self.lo == -math.inf else f"{self.lo:g} {'<' if self.lo_open else '<='} "
+        hi = "" if self.hi == math.inf else f" {'<' if self.hi_open else '<='} {self.hi:g}"
+        rng = f"{lo}value{hi}" if (lo or hi) else ""
+        return f"{what}" + (f" with {rng}" if rng else "")
+
+    def check(self, name: str, value: Any) -> Any:
+        """The validated value, or a CaseError naming ``name``."""
+        if self.kind in ("str", "choice"):
+            if not isinstance(value, str):
+                raise CaseError(name, value, self.allowed())
+            if self.kind == "choice" and value not in self.choices:
+                raise CaseError(name, value, self.allowed())
+            return value
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise CaseError(name, value, self.allowed())
+        if self.kind == "int" and not isinstance(value, int):
+            raise CaseError(name, value, self.allowed())
+        if not math.isfinite(value):
+            raise CaseError(name, value, self.allowed())
+        below = value <= self.lo if self.lo_open else value < self.lo
+        above = value >= self.hi if self.hi_open else value > self.hi
+        if below or above:
+            raise CaseError(name, value, self.allowed())
+        return float(value) if self.kind == "float" else int(value)
+
+
+def _choice(default: Any, *choices: str, doc: str = "") -> Key:
+    return Key("choice", default, choices=choices, doc=doc)
+
+
+POSITIVE = {"lo": 0.0, "lo_open": True}
+FRACTION = {"lo": 0.0, "hi": 1.0}
+
+TOP: dict[str, Key] = {
+    "name": Key("str", doc="basename of the outputs (letters, digits, '.', '_', '-')"),
+    "kind": _choice("dg", "dg", "exact", "dpm", "sweep", doc="what to compute"),
+    "scene": _choice(REQUIRED, "z", "xz", doc="x-independent column or chute section"),
+    "compare": _choice("none", "none", "exact", doc="report errors against the exact solution"),
+}
+
+TABLES: dict[str, dict[str, Key]] = {
+    "mixture": {
+        "flux": _choice("tunuguntla", "tunuguntla", "gray-thornton", doc="F(phi), TBT14 (2.9)"),
+        "size_ratio": Key("float", REQUIRED, **POSITIVE, doc="s = s2/s1"),
+        "density_ratio": Key("float", 1.0, **POSITIVE, doc="r = rho2/rho1"),
+        "a": Key("float", 3.0, **POSITIVE, doc="pressure-scaling exponent, k = s**a"),
+    },
+    "flow": {
+        "velocity": _choice("linear", "linear", "bagnold", doc="bulk velocity u(z)"),
+        "alpha": Key("float", 0.0, **FRACTION, doc="basal slip of the linear profile"),
+        "shear_rate": _choice("constant", "constant", "bagnold", doc="constant S or (3.12)"),
+        "S": Key("float", ABSENT, doc="segregation number (constant shear rate)"),
+        "S0": Key("float", ABSENT, doc="S = S0 (s**a - r)"),
+        "M": Key("float", ABSENT, **POSITIVE, doc="material parameter of (3.12)"),
+    },
+    "inflow": {
+        "kind": _choice("homogeneous", "homogeneous", "normally-graded", doc="inflow at x = 0"),
+        "phi0": Key("float", REQUIRED, **FRACTION, doc="species-1 flux fraction of the inflow"),
+    },
+    "initial": {
+        "kind": _choice("uniform", "uniform", "normally-graded", doc="initial fill"),
+        "phi": Key("float", REQUIRED, **FRACTION, doc="species-1 share of the fill"),
+    },
+    "mesh": {
+        "length": Key("float", REQUIRED, **POSITIVE, doc="x in [0, length]"),
+        "nx": Key("int", REQUIRED, lo=1, doc="elements along x"),
+        "nz": Key("int", REQUIRED, lo=1, doc="elements along z"),
+    },
+    "solver": {
+        "order": Key("int", 1, lo=0, hi=3, doc="polynomial degree p"),
+        "limiter": _choice("tvb", "none", "bounds", "tvb", doc="see docs/numerics.md"),
+        "tvb_M": Key("float", 0.0, lo=0.0, doc="TVB constant M (0: TVD minmod)"),
+        "cfl": Key("float", 0.9, lo=0.0, lo_open=True, hi=10.0, doc="fraction of stable step"),
+        "integrator": _choice("ssprk3", "euler", "ssprk2", "ssprk3", doc="SSP Runge-Kutta"),
+    },
+    "time": {
+        "end": Key("float", REQUIRED, **POSITIVE, doc="final time"),
+        "steady_tol": Key("float", 0.0, lo=0.0, doc="stop when the mean |dphi/dt| is below"),
+        "mode": _choice("transient", "transient", "steady", doc="time stepping or x-marching"),
+    },
+    "output": {
+        "every": Key("float", ABSENT, **POSITIVE, doc="time between saved steps"),
+        "subcells": Key("int", ABSENT, lo=1, hi=8, doc="sub-cells per element edge in XDMF"),
+    },
+}
+
+# Which tables each (kind, scene) takes, and which are required.
+SCENE_TABLES: dict[tuple[str, str], tuple[set[str], set[str]]] = {
+    ("dg", "z"): ({"mixture", "flow", "initial", "mesh", "solver", "time", "output"},
+                 {"mixture", "flow", "initial", "mesh", "time"}),
+    ("dg", "xz"): ({"mixture", "flow", "inflow", "initial", "mesh", "solver", "time", "output"},
+                  {"mixture", "flow", "inflow", "initial", "mesh", "time"}),
+    ("exact", "z"): ({"mixture", "flow", "initial", "mesh", "time", "output"},
+                    {"mixture", "flow", "initial", "mesh", "time"}),
+    ("exact", "xz"): ({"mixture", "flow", "inflow", "mesh", "output"},
+                     {"mixture", "flow", "inflow", "mesh"}),
+}
+
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+
+# The working set of the solver: coefficients, RK stages, quadrature values and output points,
+# about 60 doubles per degree of freedom (measured: tracemalloc on a 160 x 60 p = 3 run).
+BYTES_PER_DOF = 60 * 8
+
+
+def _available_memory() -> int:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 8 * 1024**3
+
+
+class _View:
+    """Read-only attribute view of one table of a resolved case (``case.mixture.size_ratio``)."""
+
+    def __init__(self, table: str, data: dict[str, Any]) -> None:
+        self._table = table
+        self._data = data
+
+    def __getattr__(self, key: str) -> Any:
+        try:
+            return self._data[key]
+        except KeyError:
+            raise AttributeError(f"{self._table}.{key} is not set in this case") from None
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """The value of ``key`` or ``default``."""
+        return self._data.get(key, default)
+
+    def __repr__(self) -> str:
+        return f"{self._table}({self._data})"
+
+
+class Case:
+    """A validated case: the resolved nested dict, defaults filled in (see module docstring).
+
+    ``Case.from_toml(path)`` and ``Case.from_dict(d)`` validate; ``case.replace({"mesh.nx": 80})``
+    gives a modified, re-validated copy (for scripts and refinement studies).
+    """
+
+    def __init__(self, data: dict[str, Any]) -> None:
+        self.data = data
+
+    # -- construction -------------------------------------------------------------------------
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike) -> Case:
+        """Read and validate a TOML case file."""
+        p = Path(path)
+        try:
+            text = p.read_bytes()
+        except OSError as e:
+            raise CaseError("case file", str(p), f"cannot be read ({e.strerror})") from None
+        try:
+            doc = tomllib.loads(text.decode("utf-8"))
+        except UnicodeDecodeError:
+            raise CaseError("case file", str(p), "must be UTF-8 text") from None
+        except tomllib.TOMLDecodeError as e:
+            raise CaseError("case file", str(p), f"is not valid TOML ({e})") from None
+        return cls.from_dict(doc)
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any]) -> Case:
+        """Validate a case given as a nested dict (the TOML document)."""
+        return cls(validate(doc))
+
+    def replace(self, changes: dict[str, Any]) -> Case:
+        """A re-validated copy with dotted keys changed, e.g. ``{"mesh.nx": 80}``."""
+        raw = copy.deepcopy(self.data.get("_input", self.data))
+        for dotted, value in changes.items():
+            parts = dotted.split(".")
+            node = raw
+            for part in parts[:-1]:
+                node = node.setdefault(part, {})
+            node[parts[-1]] = value
+        return Case.from_dict(raw)
+
+    # -- access -------------------------------------------------------------------------------
+    def __getattr__(self, key: str) -> Any:
+        data = self.__dict__["data"]
+        if key in data and isinstance(data[key], dict) and key != "_input":
+            return _View(key, data[key])
+        if key in data:
+            return data[key]
+        raise AttributeError(key)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved case as plain data (what the JSON output records)."""
+        return {k: copy.deepcopy(v) for k, v in self.data.items() if k != "_input"}
+
+    @property
+    def k(self) -> float:
+        """``k = s**a`` (1 for Gray & Thornton's flux)."""
+        m = self.data["mixture"]
+        return 1.0 if m["flux"] == "gray-thornton" else m["size_ratio"] ** m["a"]
+
+    @property
+    def S(self) -> float | None:
+        """The constant segregation number (None for the Bagnold shear rate)."""
+        return self.data["flow"].get("S_resolved")
+
+    def __repr__(self) -> str:
+        return f"Case({self.data.get('name')!r}, kind={self.data.get('kind')!r})"
+
+
+def _check_table(table: str, given: Any, allowed_keys: dict[str, Key]) -> dict[str, Any]:
+    if not isinstance(given, dict):
+        raise CaseError(table, given, "must be a table ([" + table + "])")
+    out: dict[str, Any] = {}
+    for key in given:
+        if key not in allowed_keys:
+            raise unknown_key_error(f"{table}.{key}", allowed_keys)
+    for key, spec in allowed_keys.items():
+        name = f"{table}.{key}"
+        if key in given:
+            out[key] = spec.check(name, given[key])
+        elif spec.default is REQUIRED:
+            raise CaseError(name, "<missing>", f"required: {spec.allowed()} ({spec.doc})")
+        elif spec.default is not ABSENT:
+            out[key] = spec.default
+    return out
+
+
+def validate(doc: dict[str, Any]) -> dict[str, Any]:
+    """Validate a case document; returns the resolved dict (see module docstring)."""
+    if not isinstance(doc, dict):
+        raise CaseError("case", doc, "must be a TOML document (a table)")
+    kind = TOP["kind"].check("kind", doc.get("kind", "dg"))
+    if "name" not in doc:
+        raise CaseError("name", "<missing>", "required: a string, the basename of the outputs")
+    name = TOP["name"].check("name", doc["name"])
+    if not NAME_RE.match(name):
+        raise CaseError("name", name, "letters, digits, '.', '_' and '-', starting with a letter")
+    if kind in ("dpm", "sweep"):
+        return {"name": name, "kind": kind, "_input": copy.deepcopy(doc)}
+
+    top_keys = set(TOP)
+    for key, value in doc.items():
+        if not isinstance(value, dict) and key not in top_keys:
+            raise unknown_key_error(key, top_keys | set(TABLES))
+        if isinstance(value, dict) and key not in TABLES:
+            raise unknown_key_error(key, top_keys | set(TABLES))
+    if "scene" not in doc:
+        raise CaseError("scene", "<missing>", f"required: {TOP['scene'].allowed()}")
+    scene = TOP["scene"].check("scene", doc["scene"])
+    compare = TOP["compare"].check("compare", doc.get("compare", "none"))
+    allowed, required = SCENE_TABLES[(kind, scene)]
+    for table in TABLES:
+        if table in doc and table not in allowed:
+            raise CaseError(
+                f"[{table}]", "<table>", f"not used with kind = '{kind}', scene = '{scene}'"
+            )
+        if table in required and table not in doc:
+            raise CaseError(f"[{table}]", "<missing>", f"required for scene = '{scene}'")
+
+    data: dict[str, Any] = {"name": name, "kind": kind, "scene": scene, "compare": compare}
+    mesh_keys = dict(TABLES["mesh"])
+    if scene == "z":
+        for key in ("length", "nx"):
+            if key in doc.get("mesh", {}):
+                raise CaseError(f"mesh.{key}", doc["mesh"][key], "only for scene 'xz'")
+            mesh_keys.pop(key)
+    for table in TABLES:
+        if table not in allowed:
+            continue
+        keys = mesh_keys if table == "mesh" else TABLES[table]
+        data[table] = _check_table(table, doc.get(table, {}), keys)
+
+    _resolve_flow(data)
+    if compare == "exact" and kind != "dg":
+        raise CaseError("compare", compare, "only for kind = 'dg'")
+    if kind == "dg":
+        _resolve_solver(data)
+    out = data.setdefault("output", {})
+    if "time" in data:
+        out.setdefault("every", data["time"]["end"] / 20.0)
+    p = data["solver"]["order"] if kind == "dg" else 1
+    out.setdefault("subcells", max(1, p))
+    data["_input"] = copy.deepcopy(doc)
+    return data
+
+
+def _resolve_flow(data: dict[str, Any]) -> None:
+    flow, mix = data["flow"], data["mixture"]
+    k_minus_r = mix["size_ratio"] ** mix["a"] - mix["density_ratio"]
+    if flow["shear_rate"] == "constant":
+        if "M" in flow:
+            raise CaseError("flow.M", flow["M"], "only with shear_rate = 'bagnold'")
+        if "S" in flow and "S0" in flow:
+            raise CaseError("flow.S0", flow["S0"], "give either flow.S or flow.S0, not both")
+        if "S" not in flow and "S0" not in flow:
+            raise CaseError("flow.S", "<missing>", "required: a number (or give flow.S0)")
+        flow["S_resolved"] = flow["S"] if "S" in flow else flow["S0"] * k_minus_r
+    else:
+        for key in ("S", "S0"):
+            if key in flow:
+                raise CaseError(f"flow.{key}", flow[key], "not used with shear_rate = 'bagnold'")
+        if "M" not in flow:
+            raise CaseError("flow.M", "<missing>", "required with shear_rate = 'bagnold'")
+        flow["S_resolved"] = None
+    if data["scene"] == "z":
+        flow.pop("velocity", None)  # ignored for the column (no transport)
+        flow.pop("alpha", None)
+
+
+def _resolve_solver(data: dict[str, Any]) -> None:
+    solver = data.setdefault("solver", _check_table("solver", {}, TABLES["solver"]))
+    if data["time"]["mode"] == "steady":
+        raise CaseError("time.mode", "steady", "not available yet (planned: x-marching, issue 4)")
+    p = solver["order"]
+    mesh = data["mesh"]
+    dofs = mesh["nz"] * (p + 1) * (mesh.get("nx", 1) * (p + 1) if data["scene"] == "xz" else 1)
+    need = dofs * BYTES_PER_DOF
+    have = _available_memory()
+    if need > 0.8 * have:
+        raise CaseError(
+            "mesh",
+            f"{dofs} degrees of freedom",
+            f"needs about {need / 2**30:.1f} GiB, more than the {have / 2**30:.1f} GiB available",
+        )

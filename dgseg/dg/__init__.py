@@ -1,0 +1,2 @@
+"""Discontinuous Galerkin machinery: reference tables, Riemann solvers, semidiscretisations,
+limiters and SSP Runge-Kutta time stepping (see docs/numerics.md)."""

@@ -1,0 +1,105 @@
+"""Limiters applied after every Runge-Kutta stage (both preserve cell means, hence mass).
+
+* ``bounds``: the scaling limiter of Zhang & Shu (2010, J. Comput. Phys. 229, 3091): in every
+  element whose values at the check points of ``tables.py`` leave [0, 1],
+  ``phi <- mean + theta (phi - mean)`` with the largest ``theta`` in [0, 1] that brings them back.
+  It keeps high order where the solution is smooth, and with the CFL limit of
+  ``tables.cfl_coefficient`` the means themselves stay in [0, 1].
+* ``tvb``: the TVB minmod slope limiter of Cockburn & Shu (1989, 1998) on the first Legendre
+  moments in each direction, followed by ``bounds``.  A moment ``s`` (face value of the linear
+  part minus the mean) is replaced by ``minmod(s, d+, d-)`` of the differences of neighbouring
+  means unless ``|s| <= M h**2``; where a moment changes, the element is reduced to its limited
+  linear part.  At a boundary without neighbour, the other difference is used twice; at the
+  inflow the inflow data act as the neighbour.  ``M = 0`` is the TVD minmod limiter.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .tables import Tables1D, Tables2D
+
+Array = np.ndarray
+
+
+def bounds_limiter(U: Array, t: Tables1D | Tables2D, lo: float = 0.0, hi: float = 1.0) -> int:
+    """Zhang-Shu scaling into [lo, hi] at the check points, in place; returns cells limited."""
+    if t.p == 0:
+        np.clip(U, lo, hi, out=U)  # a p = 0 mean leaves [0, 1] only by round-off
+        return 0
+    vals = U @ t.Vc.T
+    vmin = vals.min(axis=-1)
+    vmax = vals.max(axis=-1)
+    bad = (vmin < lo) | (vmax > hi)
+    if not bad.any():
+        return 0
+    m = np.clip(U[bad] @ t.mean, lo, hi)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        th_hi = np.where(vmax[bad] > hi, (hi - m) / (vmax[bad] - m), 1.0)
+        th_lo = np.where(vmin[bad] < lo, (m - lo) / (m - vmin[bad]), 1.0)
+    theta = np.clip(np.minimum(th_hi, th_lo), 0.0, 1.0)
+    theta = np.where(np.isfinite(theta), theta, 0.0)[:, None]
+    mean_part = m[:, None] * t.one[None, :]
+    U[bad] = mean_part + theta * (U[bad] - mean_part)
+    return int(bad.sum())
+
+
+def minmod_tvb(s: Array, dp: Array, dm: Array, Mh2: float) -> Array:
+    """``s`` if ``|s| <= M h^2``, else ``minmod(s, dp, dm)`` (Cockburn & Shu 1989)."""
+    same = (np.sign(s) == np.sign(dp)) & (np.sign(s) == np.sign(dm))
+    mm = np.where(same, np.sign(s) * np.minimum(np.abs(s), np.minimum(np.abs(dp), np.abs(dm))), 0)
+    return np.where(np.abs(s) <= Mh2, s, mm)
+
+
+def _differences(m: Array, axis: int, ghost_lo: Array | None) -> tuple[Array, Array]:
+    """Forward and backward differences of means along ``axis``, one-sided at the ends.
+
+    ``ghost_lo`` is the neighbour mean before the first element (the inflow data), if any.
+    """
+    mm = np.moveaxis(m, axis, 0)
+    dp = np.zeros_like(mm)
+    dm = np.zeros_like(mm)
+    d = np.diff(mm, axis=0)
+    dp[:-1] = d
+    dm[1:] = d
+    if ghost_lo is not None:
+        dm[0] = mm[0] - np.moveaxis(ghost_lo, axis, 0)[0]
+    elif mm.shape[0] > 1:
+        dm[0] = dp[0]  # no neighbour below the first element: reuse the other difference
+    dp[-1] = dm[-1]  # no neighbour beyond the last element
+    return np.moveaxis(dp, 0, axis), np.moveaxis(dm, 0, axis)
+
+
+def tvb_limiter_1d(U: Array, t: Tables1D, h: float, M: float) -> int:
+    """TVB minmod on the first Legendre moment (module docstring), in place."""
+    if t.p == 0:
+        return 0
+    m = U @ t.mean
+    s = U @ t.slope
+    dp, dm = _differences(m, 0, None)
+    s_new = minmod_tvb(s, dp, dm, M * h * h)
+    bad = s_new != s
+    if bad.any():
+        U[bad] = m[bad, None] * t.one + s_new[bad, None] * t.lin
+    return int(bad.sum())
+
+
+def tvb_limiter_2d(
+    U: Array, t: Tables2D, hx: float, hz: float, M: float, inflow_means: Array
+) -> int:
+    """TVB minmod on the x and z Legendre moments of (nz, nx, nb) coefficients, in place."""
+    if t.p == 0:
+        return 0
+    m = U @ t.mean
+    sx = U @ t.slope_x
+    sz = U @ t.slope_z
+    dpx, dmx = _differences(m, 1, inflow_means[:, None])
+    dpz, dmz = _differences(m, 0, None)
+    sx_new = minmod_tvb(sx, dpx, dmx, M * hx * hx)
+    sz_new = minmod_tvb(sz, dpz, dmz, M * hz * hz)
+    bad = (sx_new != sx) | (sz_new != sz)
+    if bad.any():
+        U[bad] = (
+            m[bad, None] * t.one + sx_new[bad, None] * t.lin_x + sz_new[bad, None] * t.lin_z
+        )
+    return int(bad.sum())

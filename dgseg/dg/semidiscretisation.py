@@ -1,0 +1,187 @@
+"""Semidiscretisations: mesh + equation + solver tables composed into ``dU/dt = L(U)``.
+
+The weak form on an element K, for the law ``phi_t + div f(phi) = 0`` with
+``f = (u(z) phi, -S F(phi))`` (TBT14 (2.9); w = v = 0 so those terms are left out), is
+
+    d/dt int_K phi v = int_K f . grad v  -  int_dK G(phi^-, phi^+; n) v,
+
+with ``G`` the Godunov flux of ``riemann.py``.  The coefficients are in the basis of
+``tables.py``; all elements share one affine map, so the reference mass matrix is inverted once.
+
+Boundary conditions are data (a ghost trace or a wall flag), not branches in the update loop:
+
+* x = 0: inflow, weak (upwind) data ``phi_in(z)`` as the exterior trace,
+* x = length: free outflow, the exterior trace equals the interior one,
+* z = 0 and z = 1: walls, zero normal flux (TBT14 section 3: no flux through base and surface).
+
+``rhs`` returns ``dU/dt`` and the net rate at which species-1 volume enters through the
+boundary (inflow minus outflow), so the time loop can close the mass balance exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..physics import FluxModel, VelocityProfile
+from .riemann import godunov_flux, upwind_flux
+from .tables import Tables1D, Tables2D, cfl_coefficient
+
+Array = np.ndarray
+
+
+def _S_sup(S: float | None, S_of_z) -> float:
+    """``sup |S(z)|`` over [0, 1]; the Bagnold S(z) ~ sqrt(1 - z) is largest at the base."""
+    return abs(S) if S_of_z is None else float(np.abs(S_of_z(np.zeros(1)))[0])
+
+
+def _at_points(S: float | None, S_of_z, z: Array) -> float | Array:
+    """Segregation number at points z: a scalar for constant S, else the profile S(z)."""
+    return S if S_of_z is None else S_of_z(z)
+
+
+@dataclass
+class Column1D:
+    """Scene ``z``: ``phi_t - (S F(phi))_z = 0`` on [0, 1], walls at both ends.
+
+    ``S`` is a constant, or ``S_of_z`` a callable for the Bagnold shear rate (TBT14 (3.12)).
+    """
+
+    tables: Tables1D
+    nz: int
+    flux: FluxModel
+    S: float | None = None
+    S_of_z: object = None
+
+    def __post_init__(self) -> None:
+        t = self.tables
+        self.h = 1.0 / self.nz
+        self.z0 = np.arange(self.nz) * self.h
+        zq = self.z0[:, None] + self.h * t.Xq[None, :]
+        self.Sq = _at_points(self.S, self.S_of_z, zq)
+        zf = np.arange(1, self.nz) * self.h  # interior faces only: walls carry no flux
+        self.Sf = _at_points(self.S, self.S_of_z, zf)
+        self.wave_speed = _S_sup(self.S, self.S_of_z) * self.flux.max_abs_dF
+        self.ndofs = self.nz * t.nb
+        self.cell_measure = self.h
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Shape of the coefficient array: (elements, basis functions)."""
+        return (self.nz, self.tables.nb)
+
+    def stable_dt(self) -> float:
+        """Largest step of the scheme: ``cfl_coefficient(p) * h / max|S F'|``."""
+        if self.wave_speed == 0.0:
+            return np.inf
+        return cfl_coefficient(self.tables.p) * self.h / self.wave_speed
+
+    def rhs(self, U: Array) -> tuple[Array, float]:
+        """``dU/dt`` and the boundary inflow rate of species 1 (zero: walls)."""
+        t = self.tables
+        r = np.zeros_like(U)
+        if t.p > 0:
+            phiq = U @ t.Vq.T
+            r += (-self.Sq * self.flux.F(phiq) * t.wq) @ t.Dq
+        top = U @ t.Thi  # trace at the upper end of each element
+        bot = U @ t.Tlo
+        G = godunov_flux(top[:-1], bot[1:], 0.0, -self.Sf, self.flux)
+        r[1:] += G[:, None] * t.Tlo[None, :]
+        r[:-1] -= G[:, None] * t.Thi[None, :]
+        return r @ (t.Minv / self.h), 0.0
+
+    def element_points(self, nsub: int) -> tuple[Array, Array]:
+        """Reference points of an ``nsub``-cell subdivision and their physical z (per element)."""
+        Xs = np.linspace(0.0, 1.0, nsub + 1)
+        return Xs, self.z0[:, None] + self.h * Xs[None, :]
+
+
+@dataclass
+class Section2D:
+    """Scene ``xz``: ``phi_t + (u(z) phi)_x - (S F(phi))_z = 0`` on [0, L] x [0, 1].
+
+    ``phi_in(z)`` is the inflow data at x = 0.  Elements are numbered row by row (z slow), the
+    coefficient array has shape (nz, nx, nb).
+    """
+
+    tables: Tables2D
+    nx: int
+    nz: int
+    length: float
+    flux: FluxModel
+    velocity: VelocityProfile
+    phi_in: object  # callable z -> phi
+    S: float | None = None
+    S_of_z: object = None
+
+    def __post_init__(self) -> None:
+        t = self.tables
+        self.hx = self.length / self.nx
+        self.hz = 1.0 / self.nz
+        self.x0 = np.arange(self.nx) * self.hx
+        self.z0 = np.arange(self.nz) * self.hz
+        zq = self.z0[:, None, None] + self.hz * t.Zq[None, None, :]  # (nz, 1, nq)
+        self.uq = self.velocity.u(zq)
+        self.Sq = _at_points(self.S, self.S_of_z, zq)
+        zfx = self.z0[:, None, None] + self.hz * t.sf[None, None, :]  # x-faces (nz, 1, nf)
+        self.uf = self.velocity.u(zfx)
+        self.ghost_west = np.asarray(self.phi_in(zfx), dtype=float) * np.ones_like(zfx)
+        zfz = np.arange(1, self.nz)[:, None, None] * self.hz  # interior z-faces (nz-1, 1, 1)
+        self.Sf = _at_points(self.S, self.S_of_z, zfz)
+        self.ax = self.velocity.u_max
+        self.az = _S_sup(self.S, self.S_of_z) * self.flux.max_abs_dF
+        self.ndofs = self.nx * self.nz * t.nb
+        self.wfx = self.hz * t.wf  # face weights times face length
+        self.wfz = self.hx * t.wf
+        self.Minv_scaled = t.Minv / (self.hx * self.hz)
+        self.cell_measure = self.hx * self.hz
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """Shape of the coefficient array: (nz, nx, basis functions)."""
+        return (self.nz, self.nx, self.tables.nb)
+
+    def stable_dt(self) -> float:
+        """``cfl_coefficient(p) / (max u / hx + max |S F'| / hz)`` (Zhang & Shu 2010, 2-D)."""
+        rate = self.ax / self.hx + self.az / self.hz
+        return np.inf if rate == 0.0 else cfl_coefficient(self.tables.p) / rate
+
+    def x_face_fluxes(self, U: Array) -> Array:
+        """Upwind fluxes through the nx + 1 columns of vertical faces, shape (nz, nx + 1, nf)."""
+        t = self.tables
+        east = U @ t.TE.T
+        west = U @ t.TW.T
+        left = np.concatenate([self.ghost_west, east], axis=1)
+        right = np.concatenate([west, east[:, -1:]], axis=1)  # outflow: exterior = interior
+        return upwind_flux(left, right, self.uf)
+
+    def rhs(self, U: Array) -> tuple[Array, float]:
+        """``dU/dt`` and the species-1 inflow rate through x = 0 minus the outflow at x = L."""
+        t = self.tables
+        phiq = U @ t.Vq.T
+        r = (self.hz * t.wq * self.uq * phiq) @ t.DXq
+        if self.az > 0.0:
+            r += (-self.hx * t.wq * self.Sq * self.flux.F(phiq)) @ t.DZq
+        Fx = self.x_face_fluxes(U) * self.wfx
+        r += Fx[:, :-1] @ t.TW - Fx[:, 1:] @ t.TE
+        if self.az > 0.0 and self.nz > 1:
+            north = U[:-1] @ t.TN.T
+            south = U[1:] @ t.TS.T
+            Fz = godunov_flux(north, south, 0.0, -self.Sf, self.flux) * self.wfz
+            r[1:] += Fz @ t.TS
+            r[:-1] -= Fz @ t.TN
+        inflow = float(Fx[:, 0].sum() - Fx[:, -1].sum())
+        return r @ self.Minv_scaled, inflow
+
+    def element_points(self, nsub: int) -> tuple[Array, Array, Array]:
+        """Reference points of an ``nsub x nsub`` subdivision, physical x (nx, ns), z (nz, ns)."""
+        Xs = np.linspace(0.0, 1.0, nsub + 1)
+        return Xs, self.x0[:, None] + self.hx * Xs[None, :], self.z0[:, None] + self.hz * Xs
+
+
+def project(tables: Tables1D | Tables2D, f_at_points: ArrayLike) -> Array:
+    """L2 projection of values at the volume quadrature points onto the element basis."""
+    f = np.asarray(f_at_points, dtype=float)
+    return (f * tables.wq) @ tables.Vq @ tables.Minv
