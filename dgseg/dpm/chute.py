@@ -57,7 +57,7 @@ class Mixture:
 def _rsa(rad, Lx, Ly, zlo, zhi, seed, tries):
     """Random sequential addition of spheres (``rad`` in placement order) in the periodic slab
     ``zlo <= z - r, z + r <= zhi``. Returns positions and the number placed."""
-    np.random.seed(seed)
+    np.random.seed(seed)  # noqa: NPY002 (numba's own per-thread generator)
     n = rad.shape[0]
     x = np.zeros((n, 3))
     rmax = rad.max()
@@ -76,9 +76,9 @@ def _rsa(rad, Lx, Ly, zlo, zhi, seed, tries):
         r = rad[p]
         ok = False
         for _ in range(tries):
-            px = np.random.random() * Lx
-            py = np.random.random() * Ly
-            pz = zlo + r + np.random.random() * (zhi - zlo - 2.0 * r)
+            px = np.random.random() * Lx  # noqa: NPY002
+            py = np.random.random() * Ly  # noqa: NPY002
+            pz = zlo + r + np.random.random() * (zhi - zlo - 2.0 * r)  # noqa: NPY002
             cx = min(int(px / wx), ncx - 1)
             cy = min(int(py / wy), ncy - 1)
             cz = min(int((pz - zlo) / wz), ncz - 1)
@@ -143,8 +143,16 @@ def random_packing(rad, Lx, Ly, zlo, packing, seed, tries=5000):
     raise FillError(f"could not place {rad.size} particles without overlaps")
 
 
-def make_base(Lx: float, Ly: float, seed: int, *, contact: Contact | None = None,
-              thickness: float = 4.0, settle_tc: float = 0.02, threads: int = 1):
+def make_base(
+    Lx: float,
+    Ly: float,
+    seed: int,
+    *,
+    contact: Contact | None = None,
+    thickness: float = 4.0,
+    settle_tc: float = 0.02,
+    threads: int = 1,
+):
     """Rough base: settle a random layer of mean-diameter spheres on a flat frictional wall
     under normal gravity, keep the centres with z in [h - 3.4 r, h - r] (h: height below which
     90 % of the settled centres lie, r = 1/2) and shift them so the slice top is at z = 0.
@@ -156,9 +164,17 @@ def make_base(Lx: float, Ly: float, seed: int, *, contact: Contact | None = None
     n = int(0.6 * Lx * Ly * thickness / (math.pi / 6.0))
     rad = np.full(n, BASE_RADIUS)
     x = random_packing(rad, Lx, Ly, 0.0, 0.3, seed + 7919)
-    sim = Simulation(x, rad, RHO_M, np.ones(n, dtype=int), (Lx, Ly), g=(0.0, 0.0, -1.0),
-                     zwall=0.0, contact=Contact(settle_tc, c.restitution, c.friction),
-                     threads=threads)
+    sim = Simulation(
+        x,
+        rad,
+        RHO_M,
+        np.ones(n, dtype=int),
+        (Lx, Ly),
+        g=(0.0, 0.0, -1.0),
+        zwall=0.0,
+        contact=Contact(settle_tc, c.restitution, c.friction),
+        threads=threads,
+    )
     block = int(round(0.5 / sim.dt))
     for _ in range(80):  # at most 40 time units; settled when the mean KE is tiny
         sim.advance(block)
@@ -174,9 +190,20 @@ def make_base(Lx: float, Ly: float, seed: int, *, contact: Contact | None = None
     return base, zwall
 
 
-def build_chute(mix: Mixture, box, angle_deg: float, seed: int, *, contact: Contact,
-                dt=None, skin: float = 0.2, threads: int = 1, overlap_limit: float = 0.1,
-                fill_packing: float = 0.3, base=None):
+def build_chute(
+    mix: Mixture,
+    box,
+    angle_deg: float,
+    seed: int,
+    *,
+    contact: Contact,
+    dt=None,
+    skin: float = 0.2,
+    threads: int = 1,
+    overlap_limit: float = 0.1,
+    fill_packing: float = 0.3,
+    base=None,
+):
     """The inclined chute: base (built here unless ``base = (positions, zwall)`` is given) and
     the bidisperse fill placed at random without overlaps above it, at rest."""
     Lx, Ly = float(box[0]), float(box[1])
@@ -188,9 +215,20 @@ def build_chute(mix: Mixture, box, angle_deg: float, seed: int, *, contact: Cont
     xf = random_packing(rad, Lx, Ly, BASE_RADIUS, fill_packing, seed)
     th = math.radians(angle_deg)
     rad_all = np.concatenate([rad, np.full(len(bx), BASE_RADIUS)])
-    dens = np.concatenate([np.full(mix.n1, mix.rho1), np.full(mix.n2, mix.rho2),
-                           np.full(len(bx), RHO_M)])
-    return Simulation(np.vstack([xf, bx]), rad_all, dens,
-                      np.concatenate([species, np.zeros(len(bx), dtype=int)]), (Lx, Ly),
-                      g=(math.sin(th), 0.0, -math.cos(th)), zwall=zwall, contact=contact,
-                      dt=dt, skin=skin, threads=threads, overlap_limit=overlap_limit)
+    dens = np.concatenate(
+        [np.full(mix.n1, mix.rho1), np.full(mix.n2, mix.rho2), np.full(len(bx), RHO_M)]
+    )
+    return Simulation(
+        np.vstack([xf, bx]),
+        rad_all,
+        dens,
+        np.concatenate([species, np.zeros(len(bx), dtype=int)]),
+        (Lx, Ly),
+        g=(math.sin(th), 0.0, -math.cos(th)),
+        zwall=zwall,
+        contact=contact,
+        dt=dt,
+        skin=skin,
+        threads=threads,
+        overlap_limit=overlap_limit,
+    )

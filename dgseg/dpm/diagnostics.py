@@ -68,8 +68,14 @@ def steady_average(t, y, window: float, tol: float) -> SteadyResult:
     t, y = t[ok], y[ok]
     if t.size < 4:
         m = float(np.mean(y)) if y.size else float("nan")
-        return SteadyResult(False, float(t[0]) if t.size else float("nan"), m, float("nan"),
-                            float("inf"), int(y.size))
+        return SteadyResult(
+            False,
+            float(t[0]) if t.size else float("nan"),
+            m,
+            float("nan"),
+            float("inf"),
+            int(y.size),
+        )
     latest = t[-1] - window
     for k in range(t.size):
         if t[k] > latest + 1e-12:
@@ -77,9 +83,16 @@ def steady_average(t, y, window: float, tol: float) -> SteadyResult:
         seg = slice(k, None)
         d = _drift(t[seg], y[seg])
         if d < tol:
-            return SteadyResult(True, float(t[k]), float(y[seg].mean()), block_error(y[seg]), d,
-                                int(t.size - k))
+            return SteadyResult(
+                True, float(t[k]), float(y[seg].mean()), block_error(y[seg]), d, int(t.size - k)
+            )
     k = int(np.searchsorted(t, latest - 1e-12))
     seg = slice(min(k, t.size - 4), None)
-    return SteadyResult(False, float(t[seg][0]), float(y[seg].mean()), block_error(y[seg]),
-                        _drift(t[seg], y[seg]), int(y[seg].size))
+    return SteadyResult(
+        False,
+        float(t[seg][0]),
+        float(y[seg].mean()),
+        block_error(y[seg]),
+        _drift(t[seg], y[seg]),
+        int(y[seg].size),
+    )

@@ -30,8 +30,23 @@ MAX_CELLS = 50_000_000
 
 
 @njit(cache=True)
-def rebuild(x, rad, nflow, Lx, Ly, csize, skin, nb_start, nb_j, nb_hist, tmp_start, tmp_j,
-            tmp_hist, xref, chunk_f):
+def rebuild(
+    x,
+    rad,
+    nflow,
+    Lx,
+    Ly,
+    csize,
+    skin,
+    nb_start,
+    nb_j,
+    nb_hist,
+    tmp_start,
+    tmp_j,
+    tmp_hist,
+    xref,
+    chunk_f,
+):
     """Rebuild the half Verlet list with linked cells and carry tangential springs over.
 
     Returns the number of pairs (> capacity: nothing changed, enlarge and call again) or -1 when
@@ -206,8 +221,32 @@ def kick_drift(x, v, w, f, tq, invm, invI, xref, Lx, Ly, dt, pc, cmax, cwho):
 
 
 @njit(parallel=True, cache=True)
-def forces(x, v, w, rad, sp, nflow, Lx, Ly, zwall, KN, GN, KT, GT, mu, dt, nb_start, nb_j,
-           nb_hist, hw, fbuf, tbuf, chunk_f, cmax, cwho):
+def forces(
+    x,
+    v,
+    w,
+    rad,
+    sp,
+    nflow,
+    Lx,
+    Ly,
+    zwall,
+    KN,
+    GN,
+    KT,
+    GT,
+    mu,
+    dt,
+    nb_start,
+    nb_j,
+    nb_hist,
+    hw,
+    fbuf,
+    tbuf,
+    chunk_f,
+    cmax,
+    cwho,
+):
     """Contact forces and torques into the per-chunk slabs ``fbuf``/``tbuf`` (added to them), and
     the tangential springs advanced by one step. ``cmax``/``cwho``: largest overlap relative to
     the smaller diameter of the pair, and the flowing particle concerned."""
@@ -424,9 +463,47 @@ def reduce_kick(f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, hdt):
 
 
 @njit(cache=True)
-def advance(nsteps, dt, x, v, w, f, tq, fbuf, tbuf, rad, sp, mass, invm, invI, nflow, g, Lx,
-            Ly, zwall, KN, GN, KT, GT, mu, skin, csize, nb_start, nb_j, nb_hist, tmp_start,
-            tmp_j, tmp_hist, hw, xref, chunk_f, pc, cmax, cwho, ov_limit):
+def advance(
+    nsteps,
+    dt,
+    x,
+    v,
+    w,
+    f,
+    tq,
+    fbuf,
+    tbuf,
+    rad,
+    sp,
+    mass,
+    invm,
+    invI,
+    nflow,
+    g,
+    Lx,
+    Ly,
+    zwall,
+    KN,
+    GN,
+    KT,
+    GT,
+    mu,
+    skin,
+    csize,
+    nb_start,
+    nb_j,
+    nb_hist,
+    tmp_start,
+    tmp_j,
+    tmp_hist,
+    hw,
+    xref,
+    chunk_f,
+    pc,
+    cmax,
+    cwho,
+    ov_limit,
+):
     """Up to ``nsteps`` velocity-Verlet steps. Returns ``(status, steps_done, particle,
     max_rel_overlap, rebuilds)``; on ``NEED_CAPACITY`` the step ``steps_done`` has been drifted
     but its forces are not computed yet (see ``Simulation.advance``)."""
@@ -443,15 +520,54 @@ def advance(nsteps, dt, x, v, w, f, tq, fbuf, tbuf, rad, sp, mass, invm, invI, n
             if cmax[c] > dm:
                 dm = cmax[c]
         if dm > skin2:
-            n = rebuild(x, rad, nflow, Lx, Ly, csize, skin, nb_start, nb_j, nb_hist, tmp_start,
-                        tmp_j, tmp_hist, xref, chunk_f)
+            n = rebuild(
+                x,
+                rad,
+                nflow,
+                Lx,
+                Ly,
+                csize,
+                skin,
+                nb_start,
+                nb_j,
+                nb_hist,
+                tmp_start,
+                tmp_j,
+                tmp_hist,
+                xref,
+                chunk_f,
+            )
             if n < 0:
                 return ESCAPED, step, -1, ovmax, rebuilds
             if n > nb_j.shape[0]:
                 return NEED_CAPACITY, step, n, ovmax, rebuilds
             rebuilds += 1
-        forces(x, v, w, rad, sp, nflow, Lx, Ly, zwall, KN, GN, KT, GT, mu, dt, nb_start, nb_j,
-               nb_hist, hw, fbuf, tbuf, chunk_f, cmax, cwho)
+        forces(
+            x,
+            v,
+            w,
+            rad,
+            sp,
+            nflow,
+            Lx,
+            Ly,
+            zwall,
+            KN,
+            GN,
+            KT,
+            GT,
+            mu,
+            dt,
+            nb_start,
+            nb_j,
+            nb_hist,
+            hw,
+            fbuf,
+            tbuf,
+            chunk_f,
+            cmax,
+            cwho,
+        )
         worst = -1
         for c in range(nb):
             if cmax[c] > ovmax:

@@ -11,8 +11,16 @@ from typing import Any
 import h5py
 import numpy as np
 
-SERIES = ("time", "com_1", "com_2", "com_bulk", "D_com", "velocity_x", "kinetic_energy",
-          "max_overlap")
+SERIES = (
+    "time",
+    "com_1",
+    "com_2",
+    "com_bulk",
+    "D_com",
+    "velocity_x",
+    "kinetic_energy",
+    "max_overlap",
+)
 
 
 class H5Writer:
@@ -38,8 +46,9 @@ class H5Writer:
             ds.resize((ds.shape[0] + 1,))
             ds[-1] = row[name]
 
-    def snapshot(self, t: float, x: np.ndarray, radius: np.ndarray, species: np.ndarray,
-                 velocity: np.ndarray) -> None:
+    def snapshot(
+        self, t: float, x: np.ndarray, radius: np.ndarray, species: np.ndarray, velocity: np.ndarray
+    ) -> None:
         n = x.shape[0]
         if "connectivity" not in self.snap:
             self.snap.create_dataset("connectivity", data=np.arange(n, dtype=np.int64)[:, None])
@@ -59,8 +68,10 @@ class H5Writer:
         n = self.npoints
 
         def item(path: str, dims: str, ntype: str = "Float", prec: int = 8) -> str:
-            return (f'<DataItem Dimensions="{dims}" NumberType="{ntype}" Precision="{prec}" '
-                    f'Format="HDF">{h5}:{path}</DataItem>')
+            return (
+                f'<DataItem Dimensions="{dims}" NumberType="{ntype}" Precision="{prec}" '
+                f'Format="HDF">{h5}:{path}</DataItem>'
+            )
 
         grids = []
         for k, t in enumerate(self.snap_times):
@@ -70,30 +81,33 @@ class H5Writer:
                 f'        <Time Value="{t!r}"/>\n'
                 f'        <Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
                 f'NodesPerElement="1">\n'
-                f'          {item("/snapshots/connectivity", f"{n} 1", "Int")}\n'
+                f"          {item('/snapshots/connectivity', f'{n} 1', 'Int')}\n"
                 f"        </Topology>\n"
                 f'        <Geometry GeometryType="XYZ">\n'
-                f'          {item(p + "/position", f"{n} 3")}\n'
+                f"          {item(p + '/position', f'{n} 3')}\n"
                 f"        </Geometry>\n"
                 f'        <Attribute Name="radius" AttributeType="Scalar" Center="Node">\n'
-                f'          {item(p + "/radius", str(n))}\n'
+                f"          {item(p + '/radius', str(n))}\n"
                 f"        </Attribute>\n"
                 f'        <Attribute Name="species" AttributeType="Scalar" Center="Node">\n'
-                f'          {item(p + "/species", str(n), "Int", 4)}\n'
+                f"          {item(p + '/species', str(n), 'Int', 4)}\n"
                 f"        </Attribute>\n"
                 f'        <Attribute Name="velocity" AttributeType="Vector" Center="Node">\n'
-                f'          {item(p + "/velocity", f"{n} 3")}\n'
+                f"          {item(p + '/velocity', f'{n} 3')}\n"
                 f"        </Attribute>\n"
                 f'        <Attribute Name="position" AttributeType="Vector" Center="Node">\n'
-                f'          {item(p + "/position", f"{n} 3")}\n'
+                f"          {item(p + '/position', f'{n} 3')}\n"
                 f"        </Attribute>\n"
-                f"      </Grid>\n")
-        text = ('<?xml version="1.0"?>\n'
-                '<Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude">\n'
-                "  <Domain>\n"
-                '    <Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
-                + "".join(grids)
-                + "    </Grid>\n  </Domain>\n</Xdmf>\n")
+                f"      </Grid>\n"
+            )
+        text = (
+            '<?xml version="1.0"?>\n'
+            '<Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude">\n'
+            "  <Domain>\n"
+            '    <Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
+            + "".join(grids)
+            + "    </Grid>\n  </Domain>\n</Xdmf>\n"
+        )
         tmp = self.xdmf_path.with_suffix(".xdmf.tmp")
         tmp.write_text(text)
         tmp.replace(self.xdmf_path)

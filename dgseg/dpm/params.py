@@ -50,8 +50,9 @@ def _box(key, value):
     if not isinstance(value, list | tuple) or len(value) != 3:
         raise CaseError(key, value, "must be [length, width, height] in mean diameters")
     out = []
-    for name, v, lo, hi in zip(("length", "width", "height"), value, (4, 4, 1), (500, 500, 100),
-                               strict=True):
+    for name, v, lo, hi in zip(
+        ("length", "width", "height"), value, (4, 4, 1), (500, 500, 100), strict=True
+    ):
         if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
             raise CaseError(key, value, f"{name} must be a number in [{lo}, {hi}]")
         out.append(float(v))
@@ -74,8 +75,7 @@ def _ratios(key, value):
 DPM_KEYS: dict[str, Key] = {
     "size_ratio": Key(1.0, _number(0.2, 5.0), "s = d2/d1"),
     "density_ratio": Key(1.0, _number(0.05, 20.0), "r = rho2/rho1"),
-    "phi": Key(0.5, _number(0.0, 1.0, lo_open=True, hi_open=True),
-               "volume fraction of species 1"),
+    "phi": Key(0.5, _number(0.0, 1.0, lo_open=True, hi_open=True), "volume fraction of species 1"),
     "box": Key([20.0, 10.0, 10.0], _box, "fill box [L, W, H] in mean diameters"),
     "angle": Key(26.0, _number(0.0, 60.0), "chute inclination in degrees"),
     "tc": Key(0.005, _number(0.0, 0.1, lo_open=True), "contact duration"),
@@ -84,17 +84,23 @@ DPM_KEYS: dict[str, Key] = {
     "dt": Key(None, _number(0.0, None, lo_open=True), "time step (default tc/50)"),
     "end": Key(2000.0, _number(0.0, 1e6, lo_open=True), "end time"),
     "save_every": Key(1.0, _number(0.0, None, lo_open=True), "measurement interval"),
-    "snapshot_every": Key(None, _number(0.0, None, lo_open=True),
-                          "snapshot interval (default end/20)"),
+    "snapshot_every": Key(
+        None, _number(0.0, None, lo_open=True), "snapshot interval (default end/20)"
+    ),
     "seed": Key(1, _number(0, 2**31 - 1, integer=True), "random seed"),
     "skin": Key(0.2, _number(0.01, 1.0), "Verlet skin in mean diameters"),
     "threads": Key(1, _number(1, 256, integer=True), "numba threads"),
-    "steady_window": Key(None, _number(0.0, None, lo_open=True),
-                         "shortest steady part (default end/4)"),
-    "steady_tol": Key(0.02, _number(0.0, None, lo_open=True),
-                      "largest D_com drift over the steady part"),
-    "overlap_limit": Key(0.1, _number(0.0, 0.5, lo_open=True),
-                         "blow-up: overlap as a fraction of the smaller diameter"),
+    "steady_window": Key(
+        None, _number(0.0, None, lo_open=True), "shortest steady part (default end/4)"
+    ),
+    "steady_tol": Key(
+        0.02, _number(0.0, None, lo_open=True), "largest D_com drift over the steady part"
+    ),
+    "overlap_limit": Key(
+        0.1,
+        _number(0.0, 0.5, lo_open=True),
+        "blow-up: overlap as a fraction of the smaller diameter",
+    ),
 }
 
 SWEEP_KEYS: dict[str, Key] = {
@@ -131,8 +137,12 @@ def _check_top(doc: Any, kind: str, tables: tuple[str, ...]) -> str:
     if doc.get("kind") != kind:
         raise CaseError("kind", doc.get("kind"), f'must be "{kind}" here')
     name = doc.get("name")
-    if not isinstance(name, str) or not name or any(c in name for c in '/\\:*?"<>|') \
-            or name.startswith("."):
+    if (
+        not isinstance(name, str)
+        or not name
+        or any(c in name for c in '/\\:*?"<>|')
+        or name.startswith(".")
+    ):
         raise CaseError("name", name, "must be a non-empty file-name-safe string")
     return name
 
@@ -151,17 +161,23 @@ def _resolve_dpm(d: dict[str, Any], prefix: str) -> dict[str, Any]:
     if d["snapshot_every"] is None:
         d["snapshot_every"] = max(end / 20.0, d["save_every"])
     if end / d["snapshot_every"] > MAX_SNAPSHOTS:
-        raise CaseError(f"{prefix}.snapshot_every", d["snapshot_every"],
-                        f"gives more than {MAX_SNAPSHOTS} snapshots; must be >= "
-                        f"{end / MAX_SNAPSHOTS:g}")
+        raise CaseError(
+            f"{prefix}.snapshot_every",
+            d["snapshot_every"],
+            f"gives more than {MAX_SNAPSHOTS} snapshots; must be >= {end / MAX_SNAPSHOTS:g}",
+        )
     if d["steady_window"] is None:
         d["steady_window"] = end / 4.0
     if d["steady_window"] > end:
-        raise CaseError(f"{prefix}.steady_window", d["steady_window"],
-                        f"must be at most end = {end:g}")
+        raise CaseError(
+            f"{prefix}.steady_window", d["steady_window"], f"must be at most end = {end:g}"
+        )
     if d["steady_window"] < 4 * d["save_every"]:
-        raise CaseError(f"{prefix}.steady_window", d["steady_window"],
-                        "must span at least 4 measurements (4 * save_every)")
+        raise CaseError(
+            f"{prefix}.steady_window",
+            d["steady_window"],
+            "must span at least 4 measurements (4 * save_every)",
+        )
     ncpu = os.cpu_count() or 1
     if d["threads"] > ncpu:
         raise CaseError(f"{prefix}.threads", d["threads"], f"must be at most {ncpu} (cores here)")
@@ -176,19 +192,28 @@ def _check_mixture(d: dict[str, Any], prefix: str) -> None:
     L, W, H = d["box"]
     mix = Mixture.paper(d["size_ratio"], d["density_ratio"], d["phi"], L * W * H)
     if mix.n1 < 1 or mix.n2 < 1:
-        raise CaseError(f"{prefix}.box", d["box"],
-                        f"too small for phi = {d['phi']:g}: gives {mix.n1} + {mix.n2} particles; "
-                        "each species needs at least one")
+        raise CaseError(
+            f"{prefix}.box",
+            d["box"],
+            f"too small for phi = {d['phi']:g}: gives {mix.n1} + {mix.n2} particles; "
+            "each species needs at least one",
+        )
     base = 0.6 * L * W * 1.2 / (math.pi / 6.0)
     if mix.n1 + mix.n2 + base > MAX_PARTICLES:
-        raise CaseError(f"{prefix}.box", d["box"],
-                        f"gives {mix.n1 + mix.n2} particles at s = {d['size_ratio']:g}; at most "
-                        f"{MAX_PARTICLES} fit in memory and time here")
+        raise CaseError(
+            f"{prefix}.box",
+            d["box"],
+            f"gives {mix.n1 + mix.n2} particles at s = {d['size_ratio']:g}; at most "
+            f"{MAX_PARTICLES} fit in memory and time here",
+        )
     cutoff = max(mix.d1, mix.d2) + d["skin"]
     if min(L, W) < 2.0 * cutoff + 1e-9:
-        raise CaseError(f"{prefix}.box", d["box"],
-                        f"length and width must exceed twice the largest diameter plus skin "
-                        f"({2 * cutoff:g}) for the periodic images")
+        raise CaseError(
+            f"{prefix}.box",
+            d["box"],
+            f"length and width must exceed twice the largest diameter plus skin "
+            f"({2 * cutoff:g}) for the periodic images",
+        )
 
 
 def validate_dpm(doc: Any) -> tuple[str, dict[str, Any]]:
@@ -202,8 +227,9 @@ def validate_sweep(doc: Any) -> tuple[str, dict[str, Any], dict[str, Any]]:
     """``(name, [sweep] table, per-run [dpm] table)`` of a ``kind = "sweep"`` document."""
     name = _check_top(doc, "sweep", ("sweep", "dpm"))
     if "sweep" not in doc:
-        raise CaseError("sweep", None, "a [sweep] table with size_ratios and density_ratios is "
-                                        "required")
+        raise CaseError(
+            "sweep", None, "a [sweep] table with size_ratios and density_ratios is required"
+        )
     sw = _check_table(doc["sweep"], SWEEP_KEYS, "sweep")
     for k in ("size_ratios", "density_ratios"):
         if sw[k] is None:

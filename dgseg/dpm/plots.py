@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 def _fig3_axes(ax, series: dict, title: str, steady_from: float | None = None) -> None:
     t = series["time"]
     ok = np.isfinite(series["com_bulk"]) & (t > 0)
-    scale = np.nanmean(series["com_bulk"][ok][-max(1, ok.sum() // 4):]) if ok.any() else 1.0
+    scale = np.nanmean(series["com_bulk"][ok][-max(1, ok.sum() // 4) :]) if ok.any() else 1.0
     ax.plot(t, series["com_1"] / scale, color="tab:red", label=r"COM$_1$")
     ax.plot(t, series["com_2"] / scale, color="tab:blue", label=r"COM$_2$")
     ax.plot(t, series["com_bulk"] / scale, color="tab:green", label=r"COM$_B$")
@@ -28,13 +28,18 @@ def _fig3_axes(ax, series: dict, title: str, steady_from: float | None = None) -
 
 def figure3(series: dict, result: dict, path: pathlib.Path) -> None:
     """One case: COM_1, COM_2, COM_B scaled by the bulk COM averaged over the last quarter."""
-    c = result["case"]
+    c = result["case"]["dpm"]
     fig, ax = plt.subplots(figsize=(5.5, 3.6), constrained_layout=True)
     err = result.get("D_com_error")
-    dtxt = "n/a" if result.get("D_com") is None else (
-        f"{result['D_com']:.3f}" + ("" if err is None else f" ± {err:.3f}"))
-    title = (f"s = {c['size_ratio']:g}, r = {c['density_ratio']:g}: D_com = {dtxt}"
-             f"{'' if result.get('steady') else ' (not steady)'}")
+    dtxt = (
+        "n/a"
+        if result.get("D_com") is None
+        else (f"{result['D_com']:.3f}" + ("" if err is None else f" ± {err:.3f}"))
+    )
+    title = (
+        f"s = {c['size_ratio']:g}, r = {c['density_ratio']:g}: D_com = {dtxt}"
+        f"{'' if result.get('steady') else ' (not steady)'}"
+    )
     _fig3_axes(ax, series, title, result.get("steady_from"))
     ax.legend(fontsize=8, loc="best")
     fig.savefig(path, dpi=130)
@@ -46,14 +51,19 @@ def figure3_panels(cases: list[tuple[dict, dict]], path: pathlib.Path) -> None:
     n = len(cases)
     cols = 2 if n > 1 else 1
     rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 3.2 * rows), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(5 * cols, 3.2 * rows), squeeze=False, constrained_layout=True
+    )
     for ax, (series, res) in zip(axes.flat, cases, strict=False):
-        c = res["case"]
+        c = res["case"]["dpm"]
         d, e = res.get("D_com"), res.get("D_com_error")
         dtxt = "n/a" if d is None else f"{d:.3f}" + ("" if e is None else f" ± {e:.3f}")
-        _fig3_axes(ax, series, f"(s, r) = ({c['size_ratio']:g}, {c['density_ratio']:g}): "
-                               f"D_com = {dtxt}", res.get("steady_from"))
+        _fig3_axes(
+            ax,
+            series,
+            f"(s, r) = ({c['size_ratio']:g}, {c['density_ratio']:g}): D_com = {dtxt}",
+            res.get("steady_from"),
+        )
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
     axes.flat[0].legend(fontsize=8)
@@ -61,7 +71,9 @@ def figure3_panels(cases: list[tuple[dict, dict]], path: pathlib.Path) -> None:
     plt.close(fig)
 
 
-def figure4(s_vals, r_vals, dcom: np.ndarray, fit: dict, path: pathlib.Path, title: str = "") -> None:
+def figure4(
+    s_vals, r_vals, dcom: np.ndarray, fit: dict, path: pathlib.Path, title: str = ""
+) -> None:
     """D_com coloured over (r, s) with s^a = r for a = 1, 2, 3 and the fitted a."""
     s_vals = np.asarray(s_vals, dtype=float)
     r_vals = np.asarray(r_vals, dtype=float)

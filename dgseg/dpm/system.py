@@ -65,9 +65,24 @@ class Simulation:
     particle mass (the pair constants are per species pair).
     """
 
-    def __init__(self, x, rad, density, species, box, *, g=(0.0, 0.0, -1.0), zwall=None,
-                 contact: Contact | None = None, dt=None, skin=0.2, v=None, w=None,
-                 threads: int = 1, overlap_limit: float = 0.1):
+    def __init__(
+        self,
+        x,
+        rad,
+        density,
+        species,
+        box,
+        *,
+        g=(0.0, 0.0, -1.0),
+        zwall=None,
+        contact: Contact | None = None,
+        dt=None,
+        skin=0.2,
+        v=None,
+        w=None,
+        threads: int = 1,
+        overlap_limit: float = 0.1,
+    ):
         contact = contact or Contact()
         x = np.array(x, dtype=float).reshape(-1, 3)
         rad = np.array(rad, dtype=float).ravel()
@@ -153,10 +168,23 @@ class Simulation:
 
     def _rebuild(self) -> None:
         while True:
-            n = kernels.rebuild(self.x, self.rad, self.nflow, self.Lx, self.Ly, self.csize,
-                                self.skin, self.nb_start, self.nb_j, self.nb_hist,
-                                self.tmp_start, self.tmp_j, self.tmp_hist, self.xref,
-                                self.chunk_f)
+            n = kernels.rebuild(
+                self.x,
+                self.rad,
+                self.nflow,
+                self.Lx,
+                self.Ly,
+                self.csize,
+                self.skin,
+                self.nb_start,
+                self.nb_j,
+                self.nb_hist,
+                self.tmp_start,
+                self.tmp_j,
+                self.tmp_hist,
+                self.xref,
+                self.chunk_f,
+            )
             if n < 0:
                 raise BlowUp(f"a particle escaped the box at t = {self.time:.6g}", self.time, -1)
             if n <= self.nb_j.size:
@@ -166,12 +194,46 @@ class Simulation:
 
     def _forces(self, hdt: float) -> None:
         numba.set_num_threads(self.threads)
-        kernels.forces(self.x, self.v, self.w, self.rad, self.sp, self.nflow, self.Lx, self.Ly,
-                       self.zwall, self.KN, self.GN, self.KT, self.GT, self.mu, self.dt,
-                       self.nb_start, self.nb_j, self.nb_hist, self.hw, self.fbuf, self.tbuf,
-                       self.chunk_f, self.cmax, self.cwho)
-        kernels.reduce_kick(self.f, self.tq, self.fbuf, self.tbuf, self.v, self.w, self.mass,
-                            self.invm, self.invI, self.g, self.pc, hdt)
+        kernels.forces(
+            self.x,
+            self.v,
+            self.w,
+            self.rad,
+            self.sp,
+            self.nflow,
+            self.Lx,
+            self.Ly,
+            self.zwall,
+            self.KN,
+            self.GN,
+            self.KT,
+            self.GT,
+            self.mu,
+            self.dt,
+            self.nb_start,
+            self.nb_j,
+            self.nb_hist,
+            self.hw,
+            self.fbuf,
+            self.tbuf,
+            self.chunk_f,
+            self.cmax,
+            self.cwho,
+        )
+        kernels.reduce_kick(
+            self.f,
+            self.tq,
+            self.fbuf,
+            self.tbuf,
+            self.v,
+            self.w,
+            self.mass,
+            self.invm,
+            self.invI,
+            self.g,
+            self.pc,
+            hdt,
+        )
 
     def _initialise(self) -> None:
         nf = self.nflow
@@ -190,12 +252,46 @@ class Simulation:
         left = int(nsteps)
         while left > 0:
             status, done, who, ov, nreb = kernels.advance(
-                left, self.dt, self.x, self.v, self.w, self.f, self.tq, self.fbuf, self.tbuf,
-                self.rad, self.sp, self.mass, self.invm, self.invI, self.nflow, self.g,
-                self.Lx, self.Ly, self.zwall, self.KN, self.GN, self.KT, self.GT, self.mu,
-                self.skin, self.csize, self.nb_start, self.nb_j, self.nb_hist, self.tmp_start,
-                self.tmp_j, self.tmp_hist, self.hw, self.xref, self.chunk_f, self.pc,
-                self.cmax, self.cwho, self.overlap_limit)
+                left,
+                self.dt,
+                self.x,
+                self.v,
+                self.w,
+                self.f,
+                self.tq,
+                self.fbuf,
+                self.tbuf,
+                self.rad,
+                self.sp,
+                self.mass,
+                self.invm,
+                self.invI,
+                self.nflow,
+                self.g,
+                self.Lx,
+                self.Ly,
+                self.zwall,
+                self.KN,
+                self.GN,
+                self.KT,
+                self.GT,
+                self.mu,
+                self.skin,
+                self.csize,
+                self.nb_start,
+                self.nb_j,
+                self.nb_hist,
+                self.tmp_start,
+                self.tmp_j,
+                self.tmp_hist,
+                self.hw,
+                self.xref,
+                self.chunk_f,
+                self.pc,
+                self.cmax,
+                self.cwho,
+                self.overlap_limit,
+            )
             self.rebuilds += nreb
             self.max_overlap_seen = max(self.max_overlap_seen, ov)
             left -= done
@@ -214,8 +310,10 @@ class Simulation:
             t = self.time + (self.dt if status != kernels.OVERLAP else 0.0)
             pid = int(self.order[who]) if who >= 0 else -1
             if status == kernels.OVERLAP:
-                msg = (f"blow-up at t = {t:.6g}: particle {pid} overlaps by {ov:.3g} of a "
-                       f"diameter (limit {self.overlap_limit:g}); reduce dt or check the input")
+                msg = (
+                    f"blow-up at t = {t:.6g}: particle {pid} overlaps by {ov:.3g} of a "
+                    f"diameter (limit {self.overlap_limit:g}); reduce dt or check the input"
+                )
             elif status == kernels.NONFINITE:
                 msg = f"blow-up at t = {t:.6g}: particle {pid} has a non-finite position"
             else:
@@ -226,8 +324,10 @@ class Simulation:
     def kinetic_energy(self) -> float:
         nf = self.nflow
         v, w = self.v[:nf], self.w[:nf]
-        return float(0.5 * np.sum(self.mass * np.sum(v * v, axis=1))
-                     + 0.5 * np.sum(np.sum(w * w, axis=1) / self.invI))
+        return float(
+            0.5 * np.sum(self.mass * np.sum(v * v, axis=1))
+            + 0.5 * np.sum(np.sum(w * w, axis=1) / self.invI)
+        )
 
     def elastic_energy(self) -> float:
         """Energy stored in the normal and tangential springs of current contacts."""

@@ -1,0 +1,249 @@
+"""``kind = "dpm"``: one chute run from a case document to NAME.{h5,xdmf,json,png}."""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import platform
+import sys
+import time
+from typing import Any
+
+import numba
+import numpy as np
+
+from ..errors import CaseError
+from . import diagnostics, output, plots
+from .chute import Mixture, build_chute, make_base
+from .params import validate_dpm
+from .system import BlowUp, Contact
+
+# a chute flow that keeps accelerating past this kinetic energy per unit mass (v_rms ~ 30
+# sqrt(g d)) has lost its contacts' grip: treat it as a blow-up
+KE_PER_MASS_LIMIT = 500.0
+MAX_STEPS_PER_CALL = 20_000
+
+
+def output_paths(outdir: pathlib.Path, name: str) -> dict[str, pathlib.Path]:
+    return {ext: outdir / f"{name}.{ext}" for ext in ("h5", "xdmf", "json", "png")}
+
+
+def refuse_overwrite(paths, force: bool) -> None:
+    if force:
+        return
+    for p in paths:
+        if p.exists():
+            raise CaseError("output", str(p), "exists already; use --force to overwrite it")
+
+
+def run_dpm_case(
+    doc: dict, outdir: pathlib.Path, *, force: bool = False, quiet: bool = False
+) -> dict:
+    """Run a validated ``kind = "dpm"`` case; write ``outdir/NAME.{h5,xdmf,json,png}``.
+
+    Raises ``CaseError`` (nothing written) for bad input or existing outputs without ``force``,
+    ``BlowUp`` after writing what was reached when the integration fails, and re-raises
+    ``KeyboardInterrupt`` after writing the partial outputs (``"interrupted": true``).
+    Returns the JSON document.
+    """
+    name, d = validate_dpm(doc)
+    outdir = pathlib.Path(outdir)
+    paths = output_paths(outdir, name)
+    refuse_overwrite(paths.values(), force)
+    outdir.mkdir(parents=True, exist_ok=True)
+    return simulate(name, d, paths, quiet=quiet)
+
+
+def versions() -> dict[str, str]:
+    import h5py
+
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "h5py": h5py.__version__,
+    }
+
+
+class Progress:
+    def __init__(self, quiet: bool, end: float, every: float = 2.0):
+        self.quiet = quiet
+        self.end = end
+        self.every = every
+        self.last = -math.inf
+
+    def __call__(self, sim, wall: float, extra: str = "", final: bool = False) -> None:
+        if self.quiet:
+            return
+        now = time.perf_counter()
+        if not final and now - self.last < self.every:
+            return
+        self.last = now
+        frac = sim.time / self.end if self.end else 1.0
+        eta = wall * (1.0 - frac) / frac if frac > 0 else math.inf
+        print(
+            f"  t = {sim.time:9.3f} / {self.end:g}  steps {sim.steps:>10d}  wall {wall:8.1f} s"
+            f"  ETA {eta:8.1f} s  {extra}",
+            flush=True,
+        )
+
+
+def simulate(
+    name: str, d: dict[str, Any], paths: dict[str, pathlib.Path], *, quiet: bool = True, base=None
+) -> dict:
+    """Build the chute for the resolved case ``d`` and run it, writing ``paths``."""
+    L, W, H = d["box"]
+    s, r = d["size_ratio"], d["density_ratio"]
+    mix = Mixture.paper(s, r, d["phi"], L * W * H)
+    contact = Contact(d["tc"], d["restitution"], d["friction"])
+    setup0 = time.perf_counter()
+    if not quiet:
+        print(
+            f"{name}: s = {s:g}, r = {r:g}: {mix.n1} + {mix.n2} particles "
+            f"(d = {mix.d1:.4g}, {mix.d2:.4g}; m = {mix.m1:.4g}, {mix.m2:.4g}); "
+            f"building the base",
+            flush=True,
+        )
+    if base is None:
+        base = make_base(L, W, d["seed"], contact=contact, threads=d["threads"])
+    sim = build_chute(
+        mix,
+        (L, W),
+        d["angle"],
+        d["seed"],
+        contact=contact,
+        dt=d["dt"],
+        skin=d["skin"],
+        threads=d["threads"],
+        overlap_limit=d["overlap_limit"],
+        base=base,
+    )
+    setup = time.perf_counter() - setup0
+    nb = sim.n - sim.nflow
+    if not quiet:
+        print(
+            f"  base: {nb} fixed particles, flat wall at z = {sim.zwall:.3f}; "
+            f"setup {setup:.1f} s; running to t = {d['end']:g} with dt = {sim.dt:g}",
+            flush=True,
+        )
+    dt = sim.dt
+    nend = int(round(d["end"] / dt))
+    nsave = max(1, int(round(d["save_every"] / dt)))
+    nsnap = max(1, int(round(d["snapshot_every"] / dt)))
+    attrs = {"name": name, "kind": "dpm", "case": output.json.dumps(output.jsonable(d))}
+    writer = output.H5Writer(paths["h5"], paths["xdmf"], attrs)
+    rows: list[dict[str, float]] = []
+    mean_mass = float(sim.mass.mean())
+
+    def record() -> None:
+        row = {"time": sim.time, **diagnostics.measure(sim)}
+        sim.max_overlap_seen = 0.0
+        rows.append(row)
+        writer.append(row)
+        if (
+            not np.isfinite(row["kinetic_energy"])
+            or row["kinetic_energy"] / mean_mass > KE_PER_MASS_LIMIT
+        ):
+            v2 = np.sum(sim.v[: sim.nflow] ** 2, axis=1)
+            k = int(np.nanargmax(v2)) if np.isfinite(v2).any() else 0
+            raise BlowUp(
+                f"blow-up at t = {sim.time:.6g}: kinetic energy per unit mass "
+                f"{row['kinetic_energy'] / mean_mass:.3g} exceeds "
+                f"{KE_PER_MASS_LIMIT:g}; fastest particle {int(sim.order[k])}",
+                sim.time,
+                int(sim.order[k]),
+            )
+
+    def snapshot() -> None:
+        writer.snapshot(sim.time, sim.x, sim.rad, sim.sp, sim.v)
+
+    progress = Progress(quiet, d["end"])
+    interrupted = False
+    blowup: BlowUp | None = None
+    wall0 = time.perf_counter()
+    steps0 = sim.steps
+    try:
+        record()
+        snapshot()
+        while sim.steps < nend:
+            nxt = min((sim.steps // nsave + 1) * nsave, (sim.steps // nsnap + 1) * nsnap, nend)
+            sim.advance(min(nxt - sim.steps, MAX_STEPS_PER_CALL))
+            if sim.steps % nsave == 0 or sim.steps == nend:
+                record()
+            if sim.steps % nsnap == 0 or sim.steps == nend:
+                snapshot()
+            progress(
+                sim,
+                time.perf_counter() - wall0,
+                f"D_com {rows[-1]['D_com']:+.4f}  KE {rows[-1]['kinetic_energy']:.3g}",
+            )
+    except KeyboardInterrupt:
+        interrupted = True
+    except BlowUp as e:
+        blowup = e
+    wall = time.perf_counter() - wall0
+    progress(sim, wall, "done" if not (interrupted or blowup) else "stopped", final=True)
+    result = summarise(name, d, sim, rows, mix, nb, wall, setup, sim.steps - steps0)
+    result["interrupted"] = interrupted
+    result["blowup"] = None if blowup is None else str(blowup)
+    result["outputs"] = {k: str(p) for k, p in paths.items()}
+    writer.close({"result": output.json.dumps(output.jsonable(result))})
+    output.write_json(paths["json"], result)
+    if rows:
+        plots.figure3(
+            {k: np.array([row[k] for row in rows]) for k in output.SERIES}, result, paths["png"]
+        )
+    if not quiet:
+        st = f"steady from t = {result['steady_from']:g}" if result["steady"] else "NOT steady"
+        print(
+            f"  D_com = {result['D_com']:.4f} ± {result['D_com_error']:.4f} ({st})"
+            f"; {result['particle_steps_per_second'] / 1e6:.2f} M particle-steps/s; "
+            f"wrote {paths['json']}",
+            flush=True,
+        )
+    if interrupted:
+        raise KeyboardInterrupt
+    if blowup is not None:
+        raise blowup
+    return result
+
+
+def summarise(name, d, sim, rows, mix, nbase, wall, setup, steps) -> dict[str, Any]:
+    t = np.array([row["time"] for row in rows])
+    dc = np.array([row["D_com"] for row in rows])
+    st = diagnostics.steady_average(t, dc, d["steady_window"], d["steady_tol"])
+    sel = t >= st.start - 1e-12
+    avg = {
+        k: float(np.mean([row[k] for row, s in zip(rows, sel, strict=True) if s]))
+        if sel.any()
+        else float("nan")
+        for k in ("com_1", "com_2", "com_bulk", "velocity_x")
+    }
+    return {
+        "name": name,
+        "kind": "dpm",
+        "case": {"name": name, "kind": "dpm", "dpm": d},
+        "time_reached": sim.time,
+        "steps": sim.steps,
+        "n_particles": {"species_1": mix.n1, "species_2": mix.n2, "base": nbase},
+        "diameters": [mix.d1, mix.d2],
+        "densities": [mix.rho1, mix.rho2],
+        "masses": [mix.m1, mix.m2],
+        "wall_time": wall,
+        "setup_time": setup,
+        "particle_steps_per_second": sim.nflow * steps / wall if wall > 0 else float("nan"),
+        "threads": sim.threads,
+        "neighbour_rebuilds": sim.rebuilds,
+        "D_com": st.mean,
+        "D_com_error": st.error,
+        "steady": st.steady,
+        "steady_from": st.start,
+        "steady_samples": st.n,
+        "D_com_drift": st.drift,
+        "D_com_final": float(dc[-1]) if dc.size else float("nan"),
+        "steady_means": avg,
+        "max_overlap": float(max((row["max_overlap"] for row in rows), default=float("nan"))),
+        "versions": versions(),
+        "platform": platform.platform(),
+        "command": " ".join(sys.argv),
+    }
