@@ -310,7 +310,7 @@ class GradedInflow:
 
     @property
     def x_full(self) -> float:
-        """Full segregation at ``(sqrt(1 - psi0) + sqrt(k psi0))**2 / |S|``; 0 if stable."""
+        """Full segregation at ``(sqrt(phi0) + sqrt(k (1 - phi0)))**2 / |S|``; 0 if stable."""
         if not self.unstable:
             return 0.0
         return (math.sqrt(self.phi0) + math.sqrt(self.flux.k * self._q0)) ** 2 / self._A
@@ -379,7 +379,8 @@ class GradedInflow:
 
     def fan_state(self, x: ArrayLike, psi: ArrayLike) -> Array:
         """The centred fan's phi at (x, psi) (extended beyond its edges by clipping): the root of
-        ``psi = psi0 - S F'(phi) x`` (TBT14 (3.5), sign corrected).  NaN when stable."""
+        ``psi = psi0 - S F'(phi) x`` (TBT14 (3.5), sign corrected; for S < 0 the same in
+        ``1 - psi``).  NaN when stable."""
         x, psi = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(psi, dtype=float))
         if not self.unstable:
             return np.full(x.shape, np.nan)
