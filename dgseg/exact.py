@@ -325,7 +325,8 @@ class GradedInflow:
 
     # ---- canonical pieces (S > 0, top = 1), psi in the canonical orientation ---------------
     def _fan(self, x: Array, q: Array) -> Array:
-        with np.errstate(divide="ignore", invalid="ignore"):
+        # x -> 0 gives c = +-inf (or nan at the centre): clipped to the fan's end states
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             c = (self._q0 - q) / (self._A * x)
         c = np.clip(np.nan_to_num(c, nan=0.0), -1.0, 1.0 / self.flux.k)
         return self.flux.critical_point(c)
