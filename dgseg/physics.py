@@ -237,7 +237,13 @@ class BagnoldProfile:
         hi = np.ones_like(psi)
         z = np.where(psi < 0.5, np.sqrt(psi / 1.25), 1.0 - (1.0 - psi) * 0.6)
         z = np.clip(z, 0.0, 1.0)
+        # An element is frozen after a Newton step of relative size <= 1e-8: the error after it
+        # is ~ (psi''/2psi') step**2 <= z * 1e-16 / 2 (psi''/2psi' <= 1/(2z)), i.e. rounding.
+        # (A test on the last step alone never fires: it oscillates at the ulp level.)
+        active = (psi > 0.0) & (psi < 1.0)
         for _ in range(60):
+            if not np.any(active):
+                break
             f = self.psi(z) - psi
             lo = np.where(f < 0.0, z, lo)
             hi = np.where(f > 0.0, z, hi)
@@ -245,10 +251,9 @@ class BagnoldProfile:
                 zn = z - f / self._dpsi(z)
             bad = ~np.isfinite(zn) | (zn < lo) | (zn > hi)
             zn = np.where(bad, 0.5 * (lo + hi), zn)
-            done = np.all(np.abs(zn - z) <= 4e-16 * np.abs(z)) or np.all(f == 0.0)
-            z = zn
-            if done:
-                break
+            small = (f == 0.0) | (~bad & (np.abs(zn - z) <= 1e-8 * z))
+            z = np.where(active, zn, z)
+            active &= ~small
         return np.where(psi == 0.0, 0.0, np.where(psi == 1.0, 1.0, z))
 
 
