@@ -134,14 +134,22 @@ TABLES: dict[str, dict[str, Key]] = {
 
 # Which tables each (kind, scene) takes, and which are required.
 SCENE_TABLES: dict[tuple[str, str], tuple[set[str], set[str]]] = {
-    ("dg", "z"): ({"mixture", "flow", "initial", "mesh", "solver", "time", "output"},
-                 {"mixture", "flow", "initial", "mesh", "time"}),
-    ("dg", "xz"): ({"mixture", "flow", "inflow", "initial", "mesh", "solver", "time", "output"},
-                  {"mixture", "flow", "inflow", "initial", "mesh", "time"}),
-    ("exact", "z"): ({"mixture", "flow", "initial", "mesh", "time", "output"},
-                    {"mixture", "flow", "initial", "mesh", "time"}),
-    ("exact", "xz"): ({"mixture", "flow", "inflow", "mesh", "output"},
-                     {"mixture", "flow", "inflow", "mesh"}),
+    ("dg", "z"): (
+        {"mixture", "flow", "initial", "mesh", "solver", "time", "output"},
+        {"mixture", "flow", "initial", "mesh", "time"},
+    ),
+    ("dg", "xz"): (
+        {"mixture", "flow", "inflow", "initial", "mesh", "solver", "time", "output"},
+        {"mixture", "flow", "inflow", "initial", "mesh", "time"},
+    ),
+    ("exact", "z"): (
+        {"mixture", "flow", "initial", "mesh", "time", "output"},
+        {"mixture", "flow", "initial", "mesh", "time"},
+    ),
+    ("exact", "xz"): (
+        {"mixture", "flow", "inflow", "mesh", "output"},
+        {"mixture", "flow", "inflow", "mesh"},
+    ),
 }
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")

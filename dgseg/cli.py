@@ -55,8 +55,11 @@ def _parser() -> argparse.ArgumentParser:
 
 def _summary_line(summary: dict) -> str:
     keys = ("status", "final_time", "steps", "rhs_evaluations", "wall_time", "dofs")
-    parts = [f"{k} {summary[k]:.4g}" if isinstance(summary.get(k), float) else
-             f"{k} {summary.get(k)}" for k in keys if k in summary]
+    parts = [
+        f"{k} {summary[k]:.4g}" if isinstance(summary.get(k), float) else f"{k} {summary.get(k)}"
+        for k in keys
+        if k in summary
+    ]
     if "mass_balance" in summary:
         parts.append(f"mass_balance {summary['mass_balance']:.2e}")
     for k in ("l1_error", "max_error"):
@@ -88,7 +91,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         from .solve import run
 
-        summary = run(case, outdir, force=args.force, quiet=args.quiet, restart=args.restart).summary
+        summary = run(
+            case, outdir, force=args.force, quiet=args.quiet, restart=args.restart
+        ).summary
     if not args.quiet:
         print(f"dgseg: {case.name}: " + _summary_line(summary))
         print(f"dgseg: wrote {outdir / case.name}.{{xdmf,h5,json}}")
@@ -127,4 +132,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
-

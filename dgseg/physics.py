@@ -185,7 +185,10 @@ class LinearShear:
 
 @dataclass(frozen=True)
 class BagnoldProfile:
-    """``u = (5/3)(1 - (1 - z)**1.5)``; ``psi = (5/3) z - (2/3)(1 - (1 - z)**2.5)``, ``psi(1) = 1``."""
+    """Bagnold profile ``u = (5/3)(1 - (1 - z)**1.5)``, depth average 1.
+
+    ``psi = (5/3) z - (2/3)(1 - (1 - z)**2.5)``, ``psi(1) = 1``.
+    """
 
     @property
     def u_max(self) -> float:

@@ -387,14 +387,14 @@ def prepare_outdir(case: Case, outdir: Path, force: bool, restart: bool = False)
     try:
         outdir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise CaseError("output directory", str(outdir), f"cannot be created ({e.strerror})")
+        raise CaseError(
+            "output directory", str(outdir), f"cannot be created ({e.strerror})"
+        ) from None
     if not os.access(outdir, os.W_OK):
         raise CaseError("output directory", str(outdir), "is not writable")
     existing = [p for p in paths.values() if p.exists()]
     if existing and not (force or restart):
-        raise CaseError(
-            "output", str(existing[0]), "exists already: use --force to overwrite it"
-        )
+        raise CaseError("output", str(existing[0]), "exists already: use --force to overwrite it")
     if restart and not paths["h5"].exists():
         raise CaseError("--restart", str(paths["h5"]), "no earlier run to continue from")
     return paths

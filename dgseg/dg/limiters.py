@@ -8,9 +8,13 @@
 * ``tvb``: the TVB minmod slope limiter of Cockburn & Shu (1989, 1998) on the first Legendre
   moments in each direction, followed by ``bounds``.  A moment ``s`` (face value of the linear
   part minus the mean) is replaced by ``minmod(s, d+, d-)`` of the differences of neighbouring
-  means unless ``|s| <= M h**2``; where a moment changes, the element is reduced to its limited
-  linear part.  At a boundary without neighbour, the other difference is used twice; at the
-  inflow the inflow data act as the neighbour.  ``M = 0`` is the TVD minmod limiter.
+  means unless ``|s| <= M h**2``.  Where a moment changes, the higher modes are scaled by the
+  fraction ``theta = s_new / s`` of the moment kept (the smaller over x and z).  Cockburn & Shu
+  drop them altogether; that makes the limiter a discontinuous map of the coefficients, and on
+  figure 2(a) (40 x 15, p = 1) the steady residual then stalls at 1e-3 in a limit cycle, while
+  the scaled version converges to round-off (1e-15).  At a boundary without neighbour the other
+  difference is used twice; at the inflow the inflow data act as the neighbour.  ``M = 0`` is the
+  TVD minmod limiter.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ def bounds_limiter(U: Array, t: Tables1D | Tables2D, lo: float = 0.0, hi: float 
     if not bad.any():
         return 0
     m = np.clip(U[bad] @ t.mean, lo, hi)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         th_hi = np.where(vmax[bad] > hi, (hi - m) / (vmax[bad] - m), 1.0)
         th_lo = np.where(vmin[bad] < lo, (m - lo) / (m - vmin[bad]), 1.0)
     theta = np.clip(np.minimum(th_hi, th_lo), 0.0, 1.0)
@@ -80,7 +84,10 @@ def tvb_limiter_1d(U: Array, t: Tables1D, h: float, M: float) -> int:
     s_new = minmod_tvb(s, dp, dm, M * h * h)
     bad = s_new != s
     if bad.any():
-        U[bad] = m[bad, None] * t.one + s_new[bad, None] * t.lin
+        theta = _ratio(s_new[bad], s[bad])[:, None]
+        mean_part = m[bad, None] * t.one
+        lin = s[bad, None] * t.lin
+        U[bad] = mean_part + s_new[bad, None] * t.lin + theta * (U[bad] - mean_part - lin)
     return int(bad.sum())
 
 
@@ -99,7 +106,17 @@ def tvb_limiter_2d(
     sz_new = minmod_tvb(sz, dpz, dmz, M * hz * hz)
     bad = (sx_new != sx) | (sz_new != sz)
     if bad.any():
-        U[bad] = (
-            m[bad, None] * t.one + sx_new[bad, None] * t.lin_x + sz_new[bad, None] * t.lin_z
-        )
+        Ub = U[bad]
+        lin = sx[bad, None] * t.lin_x + sz[bad, None] * t.lin_z
+        lin_new = sx_new[bad, None] * t.lin_x + sz_new[bad, None] * t.lin_z
+        theta = np.minimum(_ratio(sx_new[bad], sx[bad]), _ratio(sz_new[bad], sz[bad]))[:, None]
+        mean_part = m[bad, None] * t.one
+        U[bad] = mean_part + lin_new + theta * (Ub - mean_part - lin)
     return int(bad.sum())
+
+
+def _ratio(new: Array, old: Array) -> Array:
+    """``new / old`` in [0, 1] (1 where old = 0): how much of a moment the limiter kept."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(old != 0.0, new / old, 1.0)
+    return np.clip(r, 0.0, 1.0)

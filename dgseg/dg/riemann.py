@@ -58,4 +58,3 @@ def godunov_flux(phiL: Array, phiR: Array, a: ArrayLike, b: ArrayLike, flux: Flu
     gmin = np.where(inside, np.minimum(gmin, ge), gmin)
     gmax = np.where(inside, np.maximum(gmax, ge), gmax)
     return np.where(rising, gmin, gmax)
-

@@ -160,10 +160,12 @@ class Section2D:
     def rhs(self, U: Array) -> tuple[Array, float]:
         """``dU/dt`` and the species-1 inflow rate through x = 0 minus the outflow at x = L."""
         t = self.tables
-        phiq = U @ t.Vq.T
-        r = (self.hz * t.wq * self.uq * phiq) @ t.DXq
-        if self.az > 0.0:
-            r += (-self.hx * t.wq * self.Sq * self.flux.F(phiq)) @ t.DZq
+        r = np.zeros_like(U)
+        if t.p > 0:  # the volume term vanishes for piecewise constants
+            phiq = U @ t.Vq.T
+            r += (self.hz * t.wq * self.uq * phiq) @ t.DXq
+            if self.az > 0.0:
+                r += (-self.hx * t.wq * self.Sq * self.flux.F(phiq)) @ t.DZq
         Fx = self.x_face_fluxes(U) * self.wfx
         r += Fx[:, :-1] @ t.TW - Fx[:, 1:] @ t.TE
         if self.az > 0.0 and self.nz > 1:

@@ -49,7 +49,9 @@ def gauss_lobatto(n: int) -> tuple[Array, Array]:
 
 
 def gauss(npts: int) -> tuple[Array, Array]:
-    """scikit-fem's Gauss rule on [0, 1] with ``npts`` points."""
+    """scikit-fem's Gauss rule on [0, 1] with ``npts`` points (the midpoint rule for 1)."""
+    if npts == 1:
+        return np.array([0.5]), np.array([1.0])
     X, W = get_quadrature_line(2 * npts - 1)
     assert X.shape[1] == npts
     return X[0], W

@@ -138,8 +138,8 @@ def integrate(
             U_old = state.U
             U_new, inflow, nrhs, limited = ssp_step(U_old, dt, rhs, limit, scheme)
             state.U = U_new
-            state.t = t_stop if abs(state.t + dt - t_stop) <= 1e-12 * max(1.0, t_stop) else (
-                state.t + dt
+            state.t = (
+                t_stop if abs(state.t + dt - t_stop) <= 1e-12 * max(1.0, t_stop) else (state.t + dt)
             )
             state.dt = dt
             state.step += 1
