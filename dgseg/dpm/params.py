@@ -91,7 +91,9 @@ DPM_KEYS: dict[str, Key] = {
     "skin": Key(0.2, _number(0.01, 1.0), "Verlet skin in mean diameters"),
     "threads": Key(1, _number(1, 256, integer=True), "numba threads"),
     "steady_window": Key(
-        None, _number(0.0, None, lo_open=True), "shortest steady part (default end/4)"
+        None,
+        _number(0.0, None, lo_open=True),
+        "shortest steady part (default end/4, at least 4 measurements)",
     ),
     "steady_tol": Key(
         0.02, _number(0.0, None, lo_open=True), "largest D_com drift over the steady part"
@@ -167,12 +169,12 @@ def _resolve_dpm(d: dict[str, Any], prefix: str) -> dict[str, Any]:
             f"gives more than {MAX_SNAPSHOTS} snapshots; must be >= {end / MAX_SNAPSHOTS:g}",
         )
     if d["steady_window"] is None:
-        d["steady_window"] = end / 4.0
-    if d["steady_window"] > end:
+        d["steady_window"] = min(end, max(end / 4.0, 4 * d["save_every"]))
+    elif d["steady_window"] > end:
         raise CaseError(
             f"{prefix}.steady_window", d["steady_window"], f"must be at most end = {end:g}"
         )
-    if d["steady_window"] < 4 * d["save_every"]:
+    elif d["steady_window"] < 4 * d["save_every"]:
         raise CaseError(
             f"{prefix}.steady_window",
             d["steady_window"],
