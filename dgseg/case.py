@@ -364,8 +364,8 @@ def _resolve_flow(data: dict[str, Any]) -> None:
 
 def _resolve_solver(data: dict[str, Any]) -> None:
     solver = data.setdefault("solver", _check_table("solver", {}, TABLES["solver"]))
-    if data["time"]["mode"] == "steady":
-        raise CaseError("time.mode", "steady", "not available yet (planned: x-marching, issue 4)")
+    if data["time"]["mode"] == "steady" and data["scene"] != "xz":
+        raise CaseError("time.mode", "steady", "only for scene 'xz' (the column has no x)")
     p = solver["order"]
     mesh = data["mesh"]
     dofs = mesh["nz"] * (p + 1) * (mesh.get("nx", 1) * (p + 1) if data["scene"] == "xz" else 1)

@@ -439,6 +439,10 @@ def run(
     """
     if case.kind != "dg":
         raise CaseError("kind", case.kind, "dgseg.run takes kind = 'dg' cases")
+    if case.time.mode == "steady":
+        from .steady import run_steady
+
+        return run_steady(case, outdir, force=force, quiet=quiet, write=write)
     outdir = Path(outdir)
     paths = prepare_outdir(case, outdir, force, restart) if write else {}
     semi = build_semidiscretisation(case)
