@@ -328,6 +328,8 @@ def validate(doc: dict[str, Any]) -> dict[str, Any]:
     _resolve_flow(data)
     if compare == "exact" and kind != "dg":
         raise CaseError("compare", compare, "only for kind = 'dg'")
+    if (kind == "exact" or compare == "exact") and data["flow"]["shear_rate"] != "constant":
+        raise CaseError("flow.shear_rate", "bagnold", "exact solutions exist for 'constant' only")
     if kind == "dg":
         _resolve_solver(data)
     out = data.setdefault("output", {})

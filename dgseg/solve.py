@@ -541,6 +541,12 @@ def run(
             atomic_write_text(paths["json"], json.dumps(summary, indent=2, default=float))
     if not write:
         fill_summary(final, status)
+    if case.compare == "exact":
+        from .exact_run import errors_against_exact
+
+        summary.update(errors_against_exact(case, semi, final.U, final.t))
+        if write:
+            atomic_write_text(paths["json"], json.dumps(summary, indent=2, default=float))
     return Result(summary, final.U, semi, case, paths)
 
 

@@ -127,6 +127,7 @@ class XdmfSeriesWriter:
         npts, nv = self.points.shape[0], self.cells.shape[1]
         ncell = self.cells.shape[0]
         topo = XDMF_CELL[nv]
+        per = f' NodesPerElement="{nv}"' if topo in ("Polyline", "Polyvertex") else ""
         lines = [
             '<?xml version="1.0"?>',
             '<Xdmf Version="3.0">',
@@ -137,7 +138,7 @@ class XdmfSeriesWriter:
             lines += [
                 f'      <Grid Name="step{i:06d}" GridType="Uniform">',
                 f'        <Time Value="{t!r}"/>',
-                f'        <Topology TopologyType="{topo}" NumberOfElements="{ncell}">',
+                f'        <Topology TopologyType="{topo}" NumberOfElements="{ncell}"{per}>',
                 f'          <DataItem DataType="Int" Precision="8" Format="HDF" '
                 f'Dimensions="{ncell} {nv}">{h5}:/mesh/cells</DataItem>',
                 "        </Topology>",

@@ -1,0 +1,76 @@
+"""The command line: bad input (one line, exit 2, no outputs), overwrite protection, help."""
+
+from pathlib import Path
+
+import pytest
+
+from dgseg.cli import main
+
+BAD = sorted((Path(__file__).parent / "bad_cases").glob("*.toml"))
+
+
+def expected_key(path: Path) -> str:
+    first = path.read_text().splitlines()[0]
+    assert first.startswith("# expect: ")
+    return first.removeprefix("# expect: ")
+
+
+@pytest.mark.parametrize("path", BAD, ids=[p.stem for p in BAD])
+def test_bad_case_one_line_exit_2_no_output(path, tmp_path, capsys):
+    outdir = tmp_path / "out"
+    code = main(["run", str(path), "-o", str(outdir), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("dgseg: error: ")
+    assert expected_key(path) in lines[0]
+    assert "Traceback" not in err
+    assert not outdir.exists() or not any(outdir.iterdir())
+
+
+def test_unknown_key_suggests_nearest(capsys, tmp_path):
+    main(
+        [
+            "run",
+            str(Path(__file__).parent / "bad_cases" / "unknown-key-typo.toml"),
+            "-o",
+            str(tmp_path),
+        ]
+    )
+    assert "did you mean 'size_ratio'?" in capsys.readouterr().err
+
+
+def test_missing_file_and_unwritable_outdir(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope.toml")]) == 2
+    assert "nope.toml" in capsys.readouterr().err
+    good = Path(__file__).parents[1] / "cases" / "fig2a-homogeneous-simple-shear.toml"
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    assert main(["run", str(good), "-o", str(blocker / "sub"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "output directory" in err[0]
+
+
+def test_refuses_to_overwrite_without_force(tmp_path, capsys):
+    case = tmp_path / "c.toml"
+    case.write_text(
+        'name = "tiny"\nscene = "z"\n[mixture]\nsize_ratio = 2.0\na = 1\n[flow]\nS = 1.0\n'
+        "[initial]\nphi = 0.5\n[mesh]\nnz = 8\n[time]\nend = 0.1\n"
+    )
+    out = tmp_path / "o"
+    assert main(["run", str(case), "-o", str(out), "--quiet"]) == 0
+    before = (out / "tiny.h5").stat().st_mtime_ns
+    assert main(["run", str(case), "-o", str(out), "--quiet"]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert (out / "tiny.h5").stat().st_mtime_ns == before
+    assert main(["run", str(case), "-o", str(out), "--quiet", "--force"]) == 0
+
+
+def test_help_explains_itself(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["run", "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    for word in ("--outdir", "--force", "--quiet", "--restart", "case file"):
+        assert word in out

@@ -1,0 +1,144 @@
+"""XDMF/HDF5/JSON outputs: readable by meshio, pyvista and ParaView; last step = final state."""
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import column_case, section_case
+
+import dgseg
+from dgseg.io.xdmf import read_series
+from dgseg.solve import output_mesh
+
+REQUIRED_JSON = {
+    "version",
+    "wall_time",
+    "steps",
+    "rhs_evaluations",
+    "dofs",
+    "final_time",
+    "phi_min",
+    "phi_max",
+    "mass_balance",
+    "steady",
+}
+PARAVIEW_CHECK = Path(__file__).parents[2] / "shared" / "tools" / "paraview_check.py"
+
+
+@pytest.fixture(scope="module")
+def xz_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("xz")
+    case = section_case(
+        mesh__nx=12,
+        mesh__nz=6,
+        solver__order=2,
+        time__end=0.6,
+        time__steady_tol=0.0,
+        output__every=0.2,
+    )
+    return out, dgseg.run(case, out, quiet=True)
+
+
+def test_meshio_reads_every_step_and_last_equals_solver(xz_run):
+    out, res = xz_run
+    points, cells, times, data = read_series(out / "section.xdmf")
+    assert np.allclose(times, [0.0, 0.2, 0.4, 0.6], atol=1e-12)
+    om = output_mesh(res.semi, res.case.output.subcells)
+    assert points.shape == om.points.shape and cells.shape == om.cells.shape
+    assert np.array_equal(data[-1]["phi"], om.values(res.U))
+    # the sub-cell points are where the solution was evaluated: compare with point evaluation
+    # away from element edges (inside-element points are unique)
+    with h5py.File(out / "section.h5") as f:
+        assert np.array_equal(f["raw/000003/coefficients"][()], res.U)
+
+
+def test_pyvista_reads_last_step(xz_run):
+    pv = pytest.importorskip("pyvista")
+    out, res = xz_run
+    reader = pv.get_reader(str(out / "section.xdmf"))
+    assert reader.number_time_points == 4
+    reader.set_active_time_point(3)
+    mesh = reader.read()
+    om = output_mesh(res.semi, res.case.output.subcells)
+    assert np.allclose(np.asarray(mesh.points), om.points)
+    assert np.array_equal(np.asarray(mesh.point_data["phi"]), om.values(res.U))
+
+
+def test_json_has_the_contract_keys(xz_run):
+    out, res = xz_run
+    info = json.loads((out / "section.json").read_text())
+    assert REQUIRED_JSON <= set(info)
+    assert info["status"] == "completed" and info["final_time"] == pytest.approx(0.6)
+    assert info["dofs"] == 12 * 6 * 9
+    assert info["steps"] > 0 and info["rhs_evaluations"] == 3 * info["steps"]
+    assert info["case"]["solver"]["order"] == 2  # the resolved case, defaults filled in
+    assert info["mass_balance"] < 1e-12
+
+
+def test_column_output_lines(tmp_path):
+    res = dgseg.run(
+        column_case(mesh__nz=10, time__end=0.5, output__every=0.25), tmp_path, quiet=True
+    )
+    points, cells, times, data = read_series(tmp_path / "column.xdmf")
+    assert len(times) == 3 and cells.shape[1] == 2
+    assert np.allclose(points[:, 1:], 0.0)  # scene z: points (z, 0, 0)
+    assert np.array_equal(data[-1]["phi"], output_mesh(res.semi, 1).values(res.U))
+
+
+@pytest.mark.skipif(shutil.which("pvpython") is None, reason="ParaView (pvpython) not installed")
+def test_paraview_reads_it(xz_run):
+    out, _ = xz_run
+    proc = subprocess.run(
+        ["pvpython", "--force-offscreen-rendering", str(PARAVIEW_CHECK), str(out / "section.xdmf")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"QT_QPA_PLATFORM": "offscreen", "PATH": "/usr/bin:/bin"},
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "4 time steps" in proc.stdout
+
+
+def test_exact_kind_writes_same_outputs(tmp_path):
+    doc = {
+        "name": "ex",
+        "kind": "exact",
+        "scene": "xz",
+        "mixture": {"size_ratio": 1.26, "density_ratio": 0.5, "a": 3},
+        "flow": {"S": 1.5},
+        "inflow": {"phi0": 0.6},
+        "mesh": {"length": 2.0, "nx": 20, "nz": 10},
+    }
+    from dgseg.exact_run import run_exact
+
+    res = run_exact(dgseg.Case.from_dict(doc), tmp_path)
+    points, cells, times, data = read_series(tmp_path / "ex.xdmf")
+    assert len(times) == 1
+    # the field is the exact steady solution: phi = 1 at the base and 0 at the surface
+    # downstream of x_s = 0.933, phi0 at the inflow
+    phi = data[0]["phi"]
+    x, z = points[:, 0], points[:, 1]
+    assert np.all(phi[(x > 1.2) & (z < 0.7)] == 1.0)
+    assert np.all(phi[(x > 1.2) & (z > 0.85)] == 0.0)
+    assert np.all(phi[(x < 0.01) & (z > 0.05) & (z < 0.95)] == 0.6)
+    assert res.summary["x_full"] == pytest.approx((0.6 + 0.4 * 1.26**3) / 1.5, rel=1e-12)
+    lines = res.summary["shock_lines"]
+    i = np.searchsorted(lines["x"], 0.5)
+    assert lines["psi1"][i] == pytest.approx(
+        np.sqrt(1.5 * 0.6 * lines["x"][i] / (0.6 + 0.4 * 1.26**3))
+    )
+
+
+def test_compare_exact_reports_errors_that_fall_with_h():
+    """compare = "exact": l1_error and max_error in the summary; L1 halves when h halves."""
+    errs = []
+    for nz in (40, 80):
+        case = column_case(mesh__nz=nz, time__end=0.5, compare="exact")
+        s = dgseg.run(case, write=False, quiet=True).summary
+        assert 0.0 < s["l1_error"] <= s["max_error"]
+        errs.append(s["l1_error"])
+    assert 1.6 < errs[0] / errs[1] < 2.6
