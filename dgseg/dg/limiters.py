@@ -15,22 +15,68 @@
   the scaled version converges to round-off (1e-15).  At a boundary without neighbour the other
   difference is used twice; at the inflow the inflow data act as the neighbour.  ``M = 0`` is the
   TVD minmod limiter.
+
+The fast path (``backend = "numba"``, the default of ``kernels.default_backend()``) runs the
+kernels of ``kernels.py`` on C-contiguous float arrays and is the same computation; the bounds
+kernel first skips the elements that a cheap bound (mean plus the sum of the absolute
+non-constant coefficients times the largest basis values) proves to be inside [lo, hi], which
+in a segregated flow is almost all of them.  Other arrays (views) take the numpy path.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from . import kernels
 from .tables import Tables1D, Tables2D
 
 Array = np.ndarray
 
 
-def bounds_limiter(U: Array, t: Tables1D | Tables2D, lo: float = 0.0, hi: float = 1.0) -> int:
+def _fast(U: Array, backend: str | None) -> bool:
+    return (
+        kernels.resolve(backend) == "numba"
+        and U.dtype == np.float64
+        and U.flags.c_contiguous
+        and U.flags.writeable
+    )
+
+
+_TABLE_CACHE: dict[int, tuple[object, dict[str, Array]]] = {}
+
+
+def _kernel_tables(t: Tables1D | Tables2D) -> dict[str, Array]:
+    """Contiguous copies of the tables the limiter kernels read, cached per table object."""
+    hit = _TABLE_CACHE.get(id(t))
+    if hit is not None and hit[0] is t:
+        return hit[1]
+    if len(_TABLE_CACHE) >= 64:
+        _TABLE_CACHE.pop(next(iter(_TABLE_CACHE)))
+    c = np.ascontiguousarray
+    d = {"Vc": c(t.Vc), "mean": c(t.mean), "one": c(t.one), "vcmax": np.abs(t.Vc).max(axis=0)}
+    if isinstance(t, Tables1D):
+        d.update(slope=c(t.slope), lin=c(t.lin))
+    else:
+        d.update(slope_x=c(t.slope_x), slope_z=c(t.slope_z), lin_x=c(t.lin_x), lin_z=c(t.lin_z))
+    _TABLE_CACHE[id(t)] = (t, d)
+    return d
+
+
+def bounds_limiter(
+    U: Array,
+    t: Tables1D | Tables2D,
+    lo: float = 0.0,
+    hi: float = 1.0,
+    backend: str | None = None,
+) -> int:
     """Zhang-Shu scaling into [lo, hi] at the check points, in place; returns cells limited."""
     if t.p == 0:
         np.clip(U, lo, hi, out=U)  # a p = 0 mean leaves [0, 1] only by round-off
         return 0
+    if _fast(U, backend):
+        k = _kernel_tables(t)
+        U2 = U.reshape(-1, t.nb)
+        return int(kernels.bounds_kernel(U2, k["Vc"], k["mean"], k["one"], k["vcmax"], lo, hi))
     vals = U @ t.Vc.T
     vmin = vals.min(axis=-1)
     vmax = vals.max(axis=-1)
@@ -74,10 +120,15 @@ def _differences(m: Array, axis: int, ghost_lo: Array | None) -> tuple[Array, Ar
     return np.moveaxis(dp, 0, axis), np.moveaxis(dm, 0, axis)
 
 
-def tvb_limiter_1d(U: Array, t: Tables1D, h: float, M: float) -> int:
+def tvb_limiter_1d(U: Array, t: Tables1D, h: float, M: float, backend: str | None = None) -> int:
     """TVB minmod on the first Legendre moment (module docstring), in place."""
     if t.p == 0:
         return 0
+    if _fast(U, backend) and U.ndim == 2:
+        k = _kernel_tables(t)
+        m = np.empty(U.shape[0])
+        Mh2 = M * h * h
+        return int(kernels.tvb_1d_kernel(U, k["mean"], k["slope"], k["one"], k["lin"], Mh2, m))
     m = U @ t.mean
     s = U @ t.slope
     dp, dm = _differences(m, 0, None)
@@ -92,11 +143,36 @@ def tvb_limiter_1d(U: Array, t: Tables1D, h: float, M: float) -> int:
 
 
 def tvb_limiter_2d(
-    U: Array, t: Tables2D, hx: float, hz: float, M: float, inflow_means: Array
+    U: Array,
+    t: Tables2D,
+    hx: float,
+    hz: float,
+    M: float,
+    inflow_means: Array,
+    backend: str | None = None,
 ) -> int:
     """TVB minmod on the x and z Legendre moments of (nz, nx, nb) coefficients, in place."""
     if t.p == 0:
         return 0
+    if _fast(U, backend) and U.ndim == 3:
+        k = _kernel_tables(t)
+        m = np.empty(U.shape[:2])
+        gm = np.ascontiguousarray(np.broadcast_to(inflow_means, (U.shape[0],)), dtype=float)
+        return int(
+            kernels.tvb_2d_kernel(
+                U,
+                k["mean"],
+                k["slope_x"],
+                k["slope_z"],
+                k["one"],
+                k["lin_x"],
+                k["lin_z"],
+                M * hx * hx,
+                M * hz * hz,
+                gm,
+                m,
+            )
+        )
     m = U @ t.mean
     sx = U @ t.slope_x
     sz = U @ t.slope_z

@@ -25,7 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..physics import FluxModel, VelocityProfile
+from ..physics import BagnoldSegregationFlux, FluxModel, VelocityProfile
+from . import kernels
 from .riemann import godunov_flux, upwind_flux
 from .tables import Tables1D, Tables2D, cfl_coefficient
 
@@ -42,6 +43,20 @@ def _at_points(S: float | None, S_of_z, z: Array) -> float | Array:
     return S if S_of_z is None else S_of_z(z)
 
 
+def _flux_params(flux: FluxModel) -> tuple[float, int, float, float]:
+    """(k, exponent of the denominator, location and value of the maximum of F) for kernels."""
+    e = 2 if isinstance(flux, BagnoldSegregationFlux) else 1
+    phie = float(flux.phi_max)
+    return float(flux.k), e, phie, float(flux.F(phie))
+
+
+def _padded(values, n: int) -> Array:
+    """``values`` broadcast to n entries, padded to at least one (numba wants no empty dims)."""
+    out = np.zeros(max(n, 1))
+    out[:n] = values
+    return out
+
+
 @dataclass
 class Column1D:
     """Scene ``z``: ``phi_t - (S F(phi))_z = 0`` on [0, 1], walls at both ends.
@@ -54,9 +69,11 @@ class Column1D:
     flux: FluxModel
     S: float | None = None
     S_of_z: object = None
+    backend: str | None = None  # "numba" (fused kernels) or "numpy"; None: kernels default
 
     def __post_init__(self) -> None:
         t = self.tables
+        self.backend = kernels.resolve(self.backend)
         self.h = 1.0 / self.nz
         self.z0 = np.arange(self.nz) * self.h
         zq = self.z0[:, None] + self.h * t.Xq[None, :]
@@ -66,6 +83,26 @@ class Column1D:
         self.wave_speed = _S_sup(self.S, self.S_of_z) * self.flux.max_abs_dF
         self.ndofs = self.nz * t.nb
         self.cell_measure = self.h
+        self._prepare_kernel()
+
+    def _prepare_kernel(self) -> None:
+        """Tables of the fused kernel: Minv / h folded into projection and lifting."""
+        t = self.tables
+        Mh = t.Minv / self.h
+        nq = 0 if t.p == 0 else t.Vq.shape[0]  # the volume term vanishes for p = 0
+        self._kq = (
+            np.ascontiguousarray(t.Vq[:nq]),
+            np.ascontiguousarray((t.Dq @ Mh)[:nq]),
+            np.ascontiguousarray(np.broadcast_to(-self.Sq * t.wq, (self.nz, t.Vq.shape[0]))),
+            t.Thi.copy(),
+            t.Tlo.copy(),
+            t.Thi @ Mh,
+            t.Tlo @ Mh,
+            _padded(self.Sf, self.nz - 1),
+            *_flux_params(self.flux),
+        )
+        self._top = np.empty(self.nz)
+        self._bot = np.empty(self.nz)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -80,6 +117,15 @@ class Column1D:
 
     def rhs(self, U: Array) -> tuple[Array, float]:
         """``dU/dt`` and the boundary inflow rate of species 1 (zero: walls)."""
+        if self.backend == "numba":
+            out = np.empty(self.shape)
+            Uc = np.ascontiguousarray(U, dtype=float)
+            kernels.rhs_1d(Uc, out, *self._kq, self._top, self._bot)
+            return out, 0.0
+        return self.rhs_numpy(U)
+
+    def rhs_numpy(self, U: Array) -> tuple[Array, float]:
+        """The reference implementation of :meth:`rhs` (readable numpy)."""
         t = self.tables
         r = np.zeros_like(U)
         if t.p > 0:
@@ -115,9 +161,11 @@ class Section2D:
     phi_in: object  # callable z -> phi
     S: float | None = None
     S_of_z: object = None
+    backend: str | None = None  # "numba" (fused kernels) or "numpy"; None: kernels default
 
     def __post_init__(self) -> None:
         t = self.tables
+        self.backend = kernels.resolve(self.backend)
         self.hx = self.length / self.nx
         self.hz = 1.0 / self.nz
         self.x0 = np.arange(self.nx) * self.hx
@@ -137,6 +185,49 @@ class Section2D:
         self.wfz = self.hx * t.wf
         self.Minv_scaled = t.Minv / (self.hx * self.hz)
         self.cell_measure = self.hx * self.hz
+        self._prepare_kernel()
+
+    def _prepare_kernel(self) -> None:
+        """Tables and scratch of the fused kernels: ``Minv / (hx hz)`` folded into B and L."""
+        t = self.tables
+        Mi = self.Minv_scaled
+        nq = 0 if t.p == 0 else t.Vq.shape[0]
+        nz, nf = self.nz, t.wf.size
+        c = np.ascontiguousarray
+        uq = np.broadcast_to(self.uq, (nz, 1, t.Vq.shape[0]))[:, 0]
+        Sq = np.broadcast_to(self.Sq, (nz, 1, t.Vq.shape[0]))[:, 0]
+        self._kvol = (
+            c(t.Vq[:nq]),
+            c((t.DXq @ Mi)[:nq]),
+            c((t.DZq @ Mi)[:nq]),
+            c(self.hz * t.wq * uq),
+            c(-self.hx * t.wq * Sq),
+            *_flux_params(self.flux)[:2],
+            bool(self.az > 0.0),
+            c(t.TE),
+            c(t.TW),
+            c(t.TN),
+            c(t.TS),
+        )
+        k, e, phie, ge = _flux_params(self.flux)
+        Sf = _padded(np.reshape(np.broadcast_to(self.Sf, (nz - 1, 1, 1)), -1), nz - 1)
+        self._kface = (
+            c(self.ghost_west[:, 0, :]),
+            c(np.broadcast_to(self.uf, (nz, 1, nf))[:, 0]),
+            c(self.wfx),
+            Sf,
+            c(self.wfz),
+            k,
+            e,
+            phie,
+            ge,
+            bool(self.az > 0.0 and nz > 1),
+            c(t.TE @ Mi),
+            c(t.TW @ Mi),
+            c(t.TN @ Mi),
+            c(t.TS @ Mi),
+        )
+        self._traces = tuple(np.empty((nz, nf, self.nx)) for _ in range(4))
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -159,6 +250,22 @@ class Section2D:
 
     def rhs(self, U: Array) -> tuple[Array, float]:
         """``dU/dt`` and the species-1 inflow rate through x = 0 minus the outflow at x = L."""
+        if self.backend == "numba":
+            out = np.empty(self.shape)
+            self.rhs_volume(np.ascontiguousarray(U, dtype=float), out)
+            return out, self.rhs_faces(out)
+        return self.rhs_numpy(U)
+
+    def rhs_volume(self, U: Array, out: Array) -> None:
+        """Fast path, part 1: volume term into ``out`` and the face traces (kept inside)."""
+        kernels.volume_2d(U, out, *self._kvol, *self._traces)
+
+    def rhs_faces(self, out: Array) -> float:
+        """Fast path, part 2: lifted face fluxes added to ``out``; returns the inflow rate."""
+        return float(kernels.faces_2d(out, *self._traces, *self._kface))
+
+    def rhs_numpy(self, U: Array) -> tuple[Array, float]:
+        """The reference implementation of :meth:`rhs` (readable numpy)."""
         t = self.tables
         r = np.zeros_like(U)
         if t.p > 0:  # the volume term vanishes for piecewise constants

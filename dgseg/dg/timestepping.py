@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
+
 Array = np.ndarray
 
 SHU_OSHER: dict[str, list[tuple[float, float]]] = {
@@ -91,22 +93,52 @@ def ssp_step(
     rhs: Callable[[Array], tuple[Array, float]],
     limit: Callable[[Array], int],
     scheme: str,
+    backend: str | None = None,
 ) -> tuple[Array, float, int, int]:
-    """One SSP-RK step: new state, inflow integral over the step, RHS count, cells limited."""
+    """One SSP-RK step: new state, inflow integral over the step, RHS count, cells limited.
+
+    The stage update ``c1 (U_i + dt L) + c0 U^n`` is one fused pass with the numba backend
+    (float64 C-contiguous arrays), two numpy expressions otherwise.
+    """
     stages = SHU_OSHER[scheme]
-    b = butcher_weights(stages)
+    b = _butcher_cached(scheme) if scheme in SHU_OSHER else butcher_weights(stages)
+    fast = kernels.resolve(backend) == "numba"
     Ui = U
     inflow = 0.0
     limited = 0
     for i, (c0, c1) in enumerate(stages):
         L, rate = rhs(Ui)
         inflow += dt * b[i] * rate
-        Un = c1 * (Ui + dt * L)
-        if c0 != 0.0:
-            Un += c0 * U
+        Un = _stage(U, Ui, L, c0, c1, dt, fast)
         limited += limit(Un)
         Ui = Un
     return Ui, inflow, len(stages), limited
+
+
+_BUTCHER: dict[str, np.ndarray] = {}
+
+
+def _butcher_cached(scheme: str) -> np.ndarray:
+    if scheme not in _BUTCHER:
+        _BUTCHER[scheme] = butcher_weights(SHU_OSHER[scheme])
+    return _BUTCHER[scheme]
+
+
+def _stage(U: Array, Ui: Array, L: Array, c0: float, c1: float, dt: float, fast: bool) -> Array:
+    """``c1 (Ui + dt L) + c0 U`` (the term ``c0 U`` left out when ``c0 = 0``), a new array."""
+    arrays = (U, Ui, L)
+    if fast and all(
+        a.dtype == np.float64 and a.flags.c_contiguous and a.shape == U.shape for a in arrays
+    ):
+        out = np.empty_like(U)
+        kernels.stage_update(
+            out.reshape(-1), U.reshape(-1), Ui.reshape(-1), L.reshape(-1), c0, c1, dt
+        )
+        return out
+    Un = c1 * (Ui + dt * L)
+    if c0 != 0.0:
+        Un += c0 * U
+    return Un
 
 
 def integrate(
@@ -119,6 +151,7 @@ def integrate(
     scheme: str,
     callbacks: Sequence[Callback] = (),
     admissible: Callable[[Array], str] | None = None,
+    backend: str | None = None,
 ) -> State:
     """Advance from ``t0`` to ``t_end`` with steps ``<= dt_max``, landing on callback times.
 
@@ -136,7 +169,7 @@ def integrate(
             if state.t + dt < t_stop and t_stop - (state.t + dt) < 1e-9 * dt_max:
                 dt = t_stop - state.t
             U_old = state.U
-            U_new, inflow, nrhs, limited = ssp_step(U_old, dt, rhs, limit, scheme)
+            U_new, inflow, nrhs, limited = ssp_step(U_old, dt, rhs, limit, scheme, backend)
             state.U = U_new
             state.t = (
                 t_stop if abs(state.t + dt - t_stop) <= 1e-12 * max(1.0, t_stop) else (state.t + dt)

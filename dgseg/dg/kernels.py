@@ -1,0 +1,439 @@
+"""Fused numba kernels for the DG operator, the limiters and the Runge-Kutta stage update.
+
+The readable reference is the numpy code in ``semidiscretisation.py`` and ``limiters.py``
+(``backend = "numpy"``); the kernels here compute the same quantities element by element, in
+one pass over the coefficients per part, without temporaries of the size of the solution:
+
+* ``volume_*``: values at the volume Gauss points, the flux there and its projection on the
+  basis gradients, plus the traces at the faces of the element (stored for the face pass);
+* ``faces_*``: the Godunov (z) and upwind (x) fluxes at every face point, then their lifting
+  into the element right-hand sides.
+
+The inverse mass matrix (one for all elements: one affine map) is folded into the projection
+and lifting tables once (``B = D Minv``, ``L = T Minv``), which saves a dense ``nb x nb``
+product per element and per call.  The flux is ``F = phi (1 - phi) / D**e`` with
+``D = phi + (1 - phi) k``: ``e = 1`` for TBT14 (2.9), ``e = 2`` for the Bagnold flux (3.12).
+
+Loops over element rows are ``prange`` loops: with ``NUMBA_NUM_THREADS=1`` (or
+``numba.set_num_threads(1)``) they run on one core, otherwise on all cores numba was given.
+
+Backend selection: ``default_backend()`` is ``"numba"`` unless the environment variable
+``DGSEG_BACKEND=numpy`` says otherwise; :func:`use_backend` switches it for a block of code (the
+semidiscretisation reads it when it is built, the limiters and the stage update at each call).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+
+import numba
+import numpy as np
+from numba import prange
+
+Array = np.ndarray
+
+BACKENDS = ("numba", "numpy")
+_state = {"backend": os.environ.get("DGSEG_BACKEND", "numba").strip().lower() or "numba"}
+if _state["backend"] not in BACKENDS:
+    raise ValueError(f"DGSEG_BACKEND must be one of {BACKENDS}, not {_state['backend']!r}")
+
+
+def default_backend() -> str:
+    """The backend used when none is given: ``"numba"`` (fast) or ``"numpy"`` (reference)."""
+    return _state["backend"]
+
+
+def set_backend(name: str) -> None:
+    """Set the default backend for everything built or called afterwards."""
+    if name not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, not {name!r}")
+    _state["backend"] = name
+
+
+@contextlib.contextmanager
+def use_backend(name: str):
+    """``with use_backend("numpy"): ...`` runs a block with another default backend."""
+    old = default_backend()
+    set_backend(name)
+    try:
+        yield
+    finally:
+        set_backend(old)
+
+
+def resolve(backend: str | None) -> str:
+    """``backend`` or the default; validates the name."""
+    name = default_backend() if backend is None else backend
+    if name not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, not {name!r}")
+    return name
+
+
+# fastmath without nnan/ninf: NaNs must survive (the divergence check looks for them)
+_FM = {"reassoc", "contract"}
+_jit = numba.njit(cache=True, fastmath=_FM)
+_pjit = numba.njit(cache=True, fastmath=_FM, parallel=True)
+
+
+@numba.njit(cache=True, fastmath=_FM, inline="always")
+def _F(phi, k, e):
+    d = phi + (1.0 - phi) * k
+    if e == 2:
+        return phi * (1.0 - phi) / (d * d)
+    return phi * (1.0 - phi) / d
+
+
+@numba.njit(cache=True, fastmath=_FM, inline="always")
+def _godunov_z(phiL, phiR, b, k, e, phie, ge_unit):
+    """Godunov flux of ``g = b F`` (a z-face); ``ge_unit = F(phie)`` at the maximum of F."""
+    gL = b * _F(phiL, k, e)
+    gR = b * _F(phiR, k, e)
+    if phiL <= phiR:
+        g = min(gL, gR)
+        if b != 0.0 and phiL <= phie <= phiR:
+            g = min(g, b * ge_unit)
+    else:
+        g = max(gL, gR)
+        if b != 0.0 and phiR <= phie <= phiL:
+            g = max(g, b * ge_unit)
+    return g
+
+
+# ---------------------------------------------------------------------------------------------
+# Scene z (Column1D): U (nz, nb)
+# ---------------------------------------------------------------------------------------------
+
+
+@_pjit
+def rhs_1d(U, out, Vq, Bq, cq, Thi, Tlo, Lhi, Llo, Sf, k, e, phie, ge_unit, top, bot):
+    """``out = dU/dt`` of the column: volume term then the interior-face Godunov fluxes.
+
+    ``Bq = Dq Minv / h``, ``cq[j, q] = -S(z_q) w_q`` (volume), ``L* = T* Minv / h`` (lifting),
+    ``Sf`` the segregation number at the nz - 1 interior faces; ``top``/``bot`` are scratch.
+    """
+    nz, nb = U.shape
+    nq = Vq.shape[0]
+    for j in prange(nz):
+        for b in range(nb):
+            out[j, b] = 0.0
+        if nq > 0:
+            for q in range(nq):
+                phi = 0.0
+                for b in range(nb):
+                    phi += Vq[q, b] * U[j, b]
+                g = cq[j, q] * _F(phi, k, e)
+                for b in range(nb):
+                    out[j, b] += g * Bq[q, b]
+        t = 0.0
+        s = 0.0
+        for b in range(nb):
+            t += Thi[b] * U[j, b]
+            s += Tlo[b] * U[j, b]
+        top[j] = t
+        bot[j] = s
+    for j in prange(nz):
+        if j > 0:  # face below element j
+            G = _godunov_z(top[j - 1], bot[j], -Sf[j - 1], k, e, phie, ge_unit)
+            for b in range(nb):
+                out[j, b] += G * Llo[b]
+        if j < nz - 1:  # face above
+            G = _godunov_z(top[j], bot[j + 1], -Sf[j], k, e, phie, ge_unit)
+            for b in range(nb):
+                out[j, b] -= G * Lhi[b]
+
+
+# ---------------------------------------------------------------------------------------------
+# Scene xz (Section2D): U (nz, nx, nb)
+# ---------------------------------------------------------------------------------------------
+
+
+@_pjit
+def volume_2d(U, out, Vq, BX, BZ, cx, cz, k, e, seg, TE, TW, TN, TS, tE, tW, tN, tS):
+    """Volume term into ``out`` and the traces at the four faces into ``tE, tW, tN, tS``.
+
+    ``cx[j, q] = hz w_q u(z_q)``, ``cz[j, q] = -hx w_q S(z_q)``; ``B* = D* Minv / (hx hz)``;
+    ``seg`` is False when S = 0.  For p = 0 the caller passes no volume points (``nq = 0``).
+    A row of elements is handled at a time, transposed to (nb, nx) so that the innermost loops
+    run over the elements of the row (contiguous, vectorised); traces are (nz, nf, nx).
+    """
+    nz, nx, nb = U.shape
+    nq = Vq.shape[0]
+    nf = TE.shape[0]
+    for j in prange(nz):
+        Ut = np.empty((nb, nx))
+        acc = np.zeros((nb, nx))
+        ph = np.empty(nx)
+        gz = np.empty(nx)
+        for i in range(nx):
+            for b in range(nb):
+                Ut[b, i] = U[j, i, b]
+        for q in range(nq):
+            ph[:] = 0.0
+            for b in range(nb):
+                v = Vq[q, b]
+                for i in range(nx):
+                    ph[i] += v * Ut[b, i]
+            c1 = cx[j, q]
+            c2 = cz[j, q]
+            if seg:
+                for i in range(nx):
+                    gz[i] = c2 * _F(ph[i], k, e)
+                for b in range(nb):
+                    bx = BX[q, b]
+                    bz = BZ[q, b]
+                    for i in range(nx):
+                        acc[b, i] += (c1 * ph[i]) * bx + gz[i] * bz
+            else:
+                for b in range(nb):
+                    bx = BX[q, b]
+                    for i in range(nx):
+                        acc[b, i] += (c1 * ph[i]) * bx
+        for i in range(nx):
+            for b in range(nb):
+                out[j, i, b] = acc[b, i]
+        for f in range(nf):
+            for i in range(nx):
+                tE[j, f, i] = 0.0
+                tW[j, f, i] = 0.0
+                tN[j, f, i] = 0.0
+                tS[j, f, i] = 0.0
+            for b in range(nb):
+                te = TE[f, b]
+                tw = TW[f, b]
+                tn = TN[f, b]
+                ts = TS[f, b]
+                for i in range(nx):
+                    u = Ut[b, i]
+                    tE[j, f, i] += te * u
+                    tW[j, f, i] += tw * u
+                    tN[j, f, i] += tn * u
+                    tS[j, f, i] += ts * u
+
+
+@numba.njit(cache=True, fastmath=_FM, inline="always")
+def _godunov_z_sel(phiL, phiR, b, k, e, phie, ge):
+    """:func:`_godunov_z` without branches (selects vectorise); ``ge = b F(phie)``."""
+    gL = b * _F(phiL, k, e)
+    gR = b * _F(phiR, k, e)
+    lo = min(phiL, phiR)
+    hi = max(phiL, phiR)
+    gmin = min(gL, gR)
+    gmax = max(gL, gR)
+    inside = (b != 0.0) & (lo <= phie) & (phie <= hi)
+    gmin = min(gmin, ge) if inside else gmin
+    gmax = max(gmax, ge) if inside else gmax
+    return gmin if phiL <= phiR else gmax
+
+
+@_pjit
+def faces_2d(out, tE, tW, tN, tS, ghost, uf, wfx, Sf, wfz, k, e, phie, ge1, seg, LE, LW, LN, LS):
+    """Add the lifted face fluxes to ``out``; returns the inflow rate (x = 0 minus x = L).
+
+    x-faces: upwind flux of ``u phi`` (``ghost`` the inflow trace, free outflow at x = L);
+    z-faces: Godunov flux of ``-S F`` between rows, walls at z = 0, 1 carry none.  ``wfx``,
+    ``wfz`` are the face weights times the face lengths, ``L* = T* Minv / (hx hz)``.  Each row
+    computes the fluxes of its own faces (a z-face twice, once per row: no write conflicts).
+    """
+    nz, nx, nb = out.shape
+    nf = tE.shape[1]
+    inflow = 0.0
+    for j in prange(nz):
+        acc = np.zeros((nb, nx))
+        Fx = np.empty(nx + 1)
+        Gs = np.zeros(nx)
+        Gn = np.zeros(nx)
+        row_in = 0.0
+        for f in range(nf):
+            a = uf[j, f]
+            ap = max(a, 0.0) * wfx[f]
+            am = min(a, 0.0) * wfx[f]
+            Fx[0] = ap * ghost[j, f] + am * tW[j, f, 0]
+            for i in range(1, nx):
+                Fx[i] = ap * tE[j, f, i - 1] + am * tW[j, f, i]
+            Fx[nx] = ap * tE[j, f, nx - 1] + am * tE[j, f, nx - 1]
+            row_in += Fx[0] - Fx[nx]
+            if seg:
+                if j > 0:
+                    bs = -Sf[j - 1]
+                    ges = bs * ge1
+                    w = wfz[f]
+                    for i in range(nx):
+                        G = _godunov_z_sel(tN[j - 1, f, i], tS[j, f, i], bs, k, e, phie, ges)
+                        Gs[i] = w * G
+                if j < nz - 1:
+                    bn = -Sf[j]
+                    gen = bn * ge1
+                    w = wfz[f]
+                    for i in range(nx):
+                        G = _godunov_z_sel(tN[j, f, i], tS[j + 1, f, i], bn, k, e, phie, gen)
+                        Gn[i] = w * G
+            for b in range(nb):
+                lw = LW[f, b]
+                le = LE[f, b]
+                ls = LS[f, b]
+                ln = LN[f, b]
+                for i in range(nx):
+                    acc[b, i] += Fx[i] * lw - Fx[i + 1] * le + Gs[i] * ls - Gn[i] * ln
+        for i in range(nx):
+            for b in range(nb):
+                out[j, i, b] += acc[b, i]
+        inflow += row_in
+    return inflow
+
+
+# ---------------------------------------------------------------------------------------------
+# Limiters: U viewed as (elements, nb) or (nz, nx, nb)
+# ---------------------------------------------------------------------------------------------
+
+
+@_pjit
+def bounds_kernel(U, Vc, mean, one, vcmax, lo, hi):
+    """Zhang-Shu scaling into [lo, hi] in place (see ``limiters.bounds_limiter``); count.
+
+    A cheap test first: ``|phi - mean| <= sum_b |U_b - mean one_b| max_c |Vc[c, b]|`` at the
+    check points; elements whose bound stays 1e-14 inside [lo, hi] are left alone, the others get
+    the full check (which is then exactly the reference computation).
+    """
+    ne, nb = U.shape
+    nc = Vc.shape[0]
+    count = 0
+    for el in prange(ne):
+        m = 0.0
+        for b in range(nb):
+            m += mean[b] * U[el, b]
+        dev = 0.0
+        for b in range(nb):
+            dev += abs(U[el, b] - m * one[b]) * vcmax[b]
+        if m - dev > lo + 1e-14 and m + dev < hi - 1e-14:
+            continue
+        vmin = np.inf
+        vmax = -np.inf
+        for c in range(nc):
+            v = 0.0
+            for b in range(nb):
+                v += Vc[c, b] * U[el, b]
+            vmin = min(vmin, v)
+            vmax = max(vmax, v)
+        if not (vmin < lo or vmax > hi):
+            # NaN values compare False, as in the reference
+            continue
+        mc = min(max(m, lo), hi)
+        th_hi = (hi - mc) / (vmax - mc) if vmax > hi else 1.0
+        th_lo = (mc - lo) / (mc - vmin) if vmin < lo else 1.0
+        th = min(th_hi, th_lo)
+        th = min(max(th, 0.0), 1.0)
+        if not np.isfinite(th):
+            th = 0.0
+        for b in range(nb):
+            mp = mc * one[b]
+            U[el, b] = mp + th * (U[el, b] - mp)
+        count += 1
+    return count
+
+
+@numba.njit(cache=True, fastmath=_FM, inline="always")
+def _minmod_tvb(s, dp, dm, Mh2):
+    if abs(s) <= Mh2:
+        return s
+    ss = np.sign(s)
+    if ss == np.sign(dp) and ss == np.sign(dm):
+        return ss * min(abs(s), min(abs(dp), abs(dm)))
+    return 0.0
+
+
+@numba.njit(cache=True, fastmath=_FM, inline="always")
+def _ratio(new, old):
+    r = new / old if old != 0.0 else 1.0
+    return min(max(r, 0.0), 1.0)
+
+
+@_pjit
+def tvb_1d_kernel(U, mean, slope, one, lin, Mh2, m):
+    """TVB minmod of the column (see ``limiters.tvb_limiter_1d``), in place; count.
+
+    ``m`` is scratch for the cell means (computed first: the limiter keeps them).
+    """
+    nz, nb = U.shape
+    for j in prange(nz):
+        s = 0.0
+        for b in range(nb):
+            s += mean[b] * U[j, b]
+        m[j] = s
+    count = 0
+    for j in prange(nz):
+        s = 0.0
+        for b in range(nb):
+            s += slope[b] * U[j, b]
+        dp = 0.0
+        dm = 0.0
+        if nz > 1:
+            dp = m[j + 1] - m[j] if j < nz - 1 else m[j] - m[j - 1]
+            dm = m[j] - m[j - 1] if j > 0 else m[j + 1] - m[j]
+        sn = _minmod_tvb(s, dp, dm, Mh2)
+        if sn != s:
+            th = _ratio(sn, s)
+            mj = m[j]
+            for b in range(nb):
+                mp = mj * one[b]
+                U[j, b] = mp + sn * lin[b] + th * (U[j, b] - mp - s * lin[b])
+            count += 1
+    return count
+
+
+@_pjit
+def tvb_2d_kernel(U, mean, slope_x, slope_z, one, lin_x, lin_z, Mh2x, Mh2z, inflow_means, m):
+    """TVB minmod in x and z (see ``limiters.tvb_limiter_2d``), in place; count."""
+    nz, nx, nb = U.shape
+    for j in prange(nz):
+        for i in range(nx):
+            s = 0.0
+            for b in range(nb):
+                s += mean[b] * U[j, i, b]
+            m[j, i] = s
+    count = 0
+    for j in prange(nz):
+        for i in range(nx):
+            sx = 0.0
+            sz = 0.0
+            for b in range(nb):
+                u = U[j, i, b]
+                sx += slope_x[b] * u
+                sz += slope_z[b] * u
+            mij = m[j, i]
+            # x: the inflow mean is the neighbour before the first column
+            dmx = mij - (inflow_means[j] if i == 0 else m[j, i - 1])
+            dpx = m[j, i + 1] - mij if i < nx - 1 else dmx
+            dpz = 0.0
+            dmz = 0.0
+            if nz > 1:
+                dpz = m[j + 1, i] - mij if j < nz - 1 else mij - m[j - 1, i]
+                dmz = mij - m[j - 1, i] if j > 0 else m[j + 1, i] - mij
+            sxn = _minmod_tvb(sx, dpx, dmx, Mh2x)
+            szn = _minmod_tvb(sz, dpz, dmz, Mh2z)
+            if sxn != sx or szn != sz:
+                th = min(_ratio(sxn, sx), _ratio(szn, sz))
+                for b in range(nb):
+                    mp = mij * one[b]
+                    ln = sx * lin_x[b] + sz * lin_z[b]
+                    lnn = sxn * lin_x[b] + szn * lin_z[b]
+                    U[j, i, b] = mp + lnn + th * (U[j, i, b] - mp - ln)
+                count += 1
+    return count
+
+
+# ---------------------------------------------------------------------------------------------
+# Runge-Kutta stage: out = c1 (Ui + dt L) + c0 U
+# ---------------------------------------------------------------------------------------------
+
+
+@_pjit
+def stage_update(out, U, Ui, L, c0, c1, dt):
+    """The Shu-Osher stage of ``timestepping.ssp_step`` on flat arrays, in one pass."""
+    n = out.shape[0]
+    if c0 != 0.0:
+        for i in prange(n):
+            out[i] = c1 * (Ui[i] + dt * L[i]) + c0 * U[i]
+    else:
+        for i in prange(n):
+            out[i] = c1 * (Ui[i] + dt * L[i])
