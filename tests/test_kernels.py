@@ -1,0 +1,178 @@
+"""The fused numba kernels (``dgseg/dg/kernels.py``) against the numpy reference (issue 5).
+
+Random coefficients (values partly outside [0, 1], so that every limiter branch is taken), every
+order p = 0..3, both scenes, constant S and the Bagnold S(z), both signs of S; the fast and the
+reference paths must agree to 1e-13 relative to the size of the result.
+"""
+
+import numpy as np
+import pytest
+
+from dgseg.dg import kernels
+from dgseg.dg.limiters import bounds_limiter, tvb_limiter_1d, tvb_limiter_2d
+from dgseg.dg.semidiscretisation import Column1D, Section2D
+from dgseg.dg.tables import tables_1d, tables_2d
+from dgseg.dg.timestepping import SHU_OSHER, ssp_step
+from dgseg.physics import BagnoldSegregationFlux, LinearShear, SegregationFlux, bagnold_S
+
+TOL = 1e-13
+ORDERS = [0, 1, 2, 3]
+
+
+def rel(a, b):
+    return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
+
+
+def column(p, backend, bagnold=False, S=1.5, nz=37):
+    if bagnold:
+        flux = BagnoldSegregationFlux(2.0)
+        return Column1D(
+            tables_1d(p),
+            nz,
+            flux,
+            S_of_z=lambda z: bagnold_S(z, 1.26, 0.5, 3, 0.1),
+            backend=backend,
+        )
+    return Column1D(tables_1d(p), nz, SegregationFlux(2.0), S=S, backend=backend)
+
+
+def section(p, backend, bagnold=False, S=1.5, nx=13, nz=9, alpha=0.3):
+    kw = dict(S=S)
+    flux = SegregationFlux(2.0004)
+    if bagnold:
+        flux = BagnoldSegregationFlux(2.0004)
+        kw = dict(S_of_z=lambda z: bagnold_S(z, 1.26, 0.5, 3, 0.1))
+    phi_in = lambda z: 0.2 + 0.6 * np.asarray(z)  # noqa: E731
+    return Section2D(
+        tables_2d(p), nx, nz, 1.7, flux, LinearShear(alpha), phi_in, backend=backend, **kw
+    )
+
+
+def random_state(shape, seed):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-0.3, 1.3, size=shape)
+
+
+CASES = [
+    ("z", False, 1.5),
+    ("z", False, -0.7),
+    ("z", True, None),
+    ("xz", False, 1.5),
+    ("xz", False, -0.7),
+    ("xz", False, 0.0),
+    ("xz", True, None),
+]
+
+
+def build(scene, bagnold, S, p, backend):
+    if scene == "z":
+        return column(p, backend, bagnold, S if S is not None else 1.0)
+    return section(p, backend, bagnold, S if S is not None else 1.0)
+
+
+@pytest.mark.parametrize("p", ORDERS)
+@pytest.mark.parametrize("scene, bagnold, S", CASES)
+def test_rhs_fast_equals_reference(scene, bagnold, S, p):
+    fast = build(scene, bagnold, S, p, "numba")
+    ref = build(scene, bagnold, S, p, "numpy")
+    assert fast.backend == "numba" and ref.backend == "numpy"
+    for seed in range(3):
+        U = random_state(ref.shape, seed)
+        r_ref, in_ref = ref.rhs(U)
+        r_fast, in_fast = fast.rhs(U)
+        assert r_fast.shape == r_ref.shape
+        assert rel(r_fast, r_ref) < TOL
+        assert abs(in_fast - in_ref) < TOL * max(1.0, abs(in_ref))
+        # the reference method is reachable on the fast object too, and agrees
+        assert rel(fast.rhs_numpy(U)[0], r_ref) == 0.0
+
+
+@pytest.mark.parametrize("p", ORDERS)
+@pytest.mark.parametrize("scene", ["z", "xz"])
+def test_rhs_accepts_non_contiguous_input(scene, p):
+    fast = build(scene, False, 1.5, p, "numba")
+    U = random_state(fast.shape, 7)
+    V = np.asfortranarray(U)
+    assert rel(fast.rhs(V)[0], fast.rhs(U)[0]) == 0.0
+
+
+@pytest.mark.parametrize("p", ORDERS)
+@pytest.mark.parametrize("scene", ["z", "xz"])
+def test_bounds_limiter_fast_equals_reference(scene, p):
+    semi = build(scene, False, 1.5, p, "numpy")
+    t = semi.tables
+    for seed in range(3):
+        U = random_state(semi.shape, seed)
+        # mix in smooth cells well inside [0, 1] (the cheap bound skips them) and flat ones at 1
+        U.reshape(-1, t.nb)[::4] = 0.5 * t.one + 0.01 * U.reshape(-1, t.nb)[::4]
+        U.reshape(-1, t.nb)[1::5] = t.one
+        A, B = U.copy(), U.copy()
+        na = bounds_limiter(A, t, backend="numpy")
+        nb = bounds_limiter(B, t, backend="numba")
+        assert na == nb
+        assert rel(B, A) < TOL
+
+
+@pytest.mark.parametrize("p", ORDERS)
+@pytest.mark.parametrize("M", [0.0, 50.0])
+def test_tvb_1d_fast_equals_reference(p, M):
+    semi = column(p, "numpy")
+    t = semi.tables
+    for seed in range(3):
+        U = random_state(semi.shape, seed)
+        U[::3] = 0.1 * U[::3]  # some smooth cells, some with large moments
+        A, B = U.copy(), U.copy()
+        na = tvb_limiter_1d(A, t, semi.h, M, backend="numpy")
+        nb = tvb_limiter_1d(B, t, semi.h, M, backend="numba")
+        assert na == nb
+        assert rel(B, A) < TOL
+
+
+@pytest.mark.parametrize("p", ORDERS)
+@pytest.mark.parametrize("M", [0.0, 50.0])
+@pytest.mark.parametrize("shape", [(9, 13), (1, 5), (4, 1)])
+def test_tvb_2d_fast_equals_reference(p, M, shape):
+    nz, nx = shape
+    semi = section(p, "numpy", nx=nx, nz=nz)
+    t = semi.tables
+    inflow_means = (semi.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
+    for seed in range(3):
+        U = random_state(semi.shape, seed)
+        U[::2] = 0.1 * U[::2]
+        A, B = U.copy(), U.copy()
+        na = tvb_limiter_2d(A, t, semi.hx, semi.hz, M, inflow_means, backend="numpy")
+        nb = tvb_limiter_2d(B, t, semi.hx, semi.hz, M, inflow_means, backend="numba")
+        assert na == nb
+        assert rel(B, A) < TOL
+
+
+@pytest.mark.parametrize("scheme", sorted(SHU_OSHER))
+@pytest.mark.parametrize("scene", ["z", "xz"])
+def test_ssp_step_fast_equals_reference(scene, scheme):
+    ref = build(scene, False, 1.5, 2, "numpy")
+    fast = build(scene, False, 1.5, 2, "numba")
+    t = ref.tables
+    U = np.clip(random_state(ref.shape, 3), 0.0, 1.0)
+    dt = 0.5 * ref.stable_dt()
+
+    def limit_ref(V):
+        return bounds_limiter(V, t, backend="numpy")
+
+    def limit_fast(V):
+        return bounds_limiter(V, t, backend="numba")
+
+    A = ssp_step(U, dt, ref.rhs, limit_ref, scheme, backend="numpy")
+    B = ssp_step(U, dt, fast.rhs, limit_fast, scheme, backend="numba")
+    assert rel(B[0], A[0]) < TOL
+    assert abs(B[1] - A[1]) < TOL and B[2] == A[2] and B[3] == A[3]
+
+
+def test_backend_switch():
+    assert kernels.default_backend() in kernels.BACKENDS
+    with kernels.use_backend("numpy"):
+        assert column(1, None).backend == "numpy"
+    assert column(1, None).backend == kernels.default_backend()
+    with pytest.raises(ValueError):
+        kernels.set_backend("fortran")
+    with pytest.raises(ValueError):
+        column(1, "cuda")
