@@ -45,6 +45,10 @@ class Key:
             return "one of " + ", ".join(f'"{c}"' for c in self.choices)
         if self.kind == "str":
             return "a string"
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "floatlist":
+            return "a list of numbers"
         what = "an integer" if self.kind == "int" else "a number"
         lo = "" if self.lo == -math.inf else f"{self.lo:g} {'<' if self.lo_open else '<='} "
         hi = "" if self.hi == math.inf else f" {'<' if self.hi_open else '<='} {self.hi:g}"
@@ -59,6 +63,18 @@ class Key:
             if self.kind == "choice" and value not in self.choices:
                 raise CaseError(name, value, self.allowed())
             return value
+        if self.kind == "bool":
+            if not isinstance(value, bool):
+                raise CaseError(name, value, self.allowed())
+            return value
+        if self.kind == "floatlist":
+            ok = isinstance(value, list) and all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                for v in value
+            )
+            if not ok or any(v < self.lo or v > self.hi for v in value):
+                raise CaseError(name, value, self.allowed() + _range_text(self))
+            return [float(v) for v in value]
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise CaseError(name, value, self.allowed())
         if self.kind == "int" and not isinstance(value, int):
@@ -70,6 +86,12 @@ class Key:
         if below or above:
             raise CaseError(name, value, self.allowed())
         return float(value) if self.kind == "float" else int(value)
+
+
+def _range_text(key: Key) -> str:
+    lo = "" if key.lo == -math.inf else f" >= {key.lo:g}"
+    hi = "" if key.hi == math.inf else f" <= {key.hi:g}"
+    return f" (each{lo}{' and' if lo and hi else ''}{hi})" if (lo or hi) else ""
 
 
 def _choice(default: Any, *choices: str, doc: str = "") -> Key:
@@ -126,6 +148,12 @@ TABLES: dict[str, dict[str, Key]] = {
         "steady_tol": Key("float", 0.0, lo=0.0, doc="stop when the mean |dphi/dt| is below"),
         "mode": _choice("transient", "transient", "steady", doc="time stepping or x-marching"),
     },
+    "plot": {
+        "figure": _choice("field", "field", "shock-lines", doc="phi snapshots or figure 1"),
+        "times": Key("floatlist", ABSENT, lo=0.0, doc="snapshot times besides the last step"),
+        "exact_lines": Key("bool", True, doc="draw the exact shock lines where they exist"),
+        "phi0": Key("floatlist", ABSENT, lo=0.0, hi=1.0, doc="inflow fractions (shock-lines)"),
+    },
     "output": {
         "every": Key("float", ABSENT, **POSITIVE, doc="time between saved steps"),
         "subcells": Key("int", ABSENT, lo=1, hi=8, doc="sub-cells per element edge in XDMF"),
@@ -135,19 +163,19 @@ TABLES: dict[str, dict[str, Key]] = {
 # Which tables each (kind, scene) takes, and which are required.
 SCENE_TABLES: dict[tuple[str, str], tuple[set[str], set[str]]] = {
     ("dg", "z"): (
-        {"mixture", "flow", "initial", "mesh", "solver", "time", "output"},
+        {"mixture", "flow", "initial", "mesh", "solver", "time", "output", "plot"},
         {"mixture", "flow", "initial", "mesh", "time"},
     ),
     ("dg", "xz"): (
-        {"mixture", "flow", "inflow", "initial", "mesh", "solver", "time", "output"},
+        {"mixture", "flow", "inflow", "initial", "mesh", "solver", "time", "output", "plot"},
         {"mixture", "flow", "inflow", "initial", "mesh", "time"},
     ),
     ("exact", "z"): (
-        {"mixture", "flow", "initial", "mesh", "time", "output"},
+        {"mixture", "flow", "initial", "mesh", "time", "output", "plot"},
         {"mixture", "flow", "initial", "mesh", "time"},
     ),
     ("exact", "xz"): (
-        {"mixture", "flow", "inflow", "mesh", "output"},
+        {"mixture", "flow", "inflow", "mesh", "output", "plot"},
         {"mixture", "flow", "inflow", "mesh"},
     ),
 }
@@ -320,10 +348,13 @@ def validate(doc: dict[str, Any]) -> dict[str, Any]:
                 raise CaseError(f"mesh.{key}", doc["mesh"][key], "only for scene 'xz'")
             mesh_keys.pop(key)
     for table in TABLES:
-        if table not in allowed:
+        if table not in allowed or (table == "plot" and "plot" not in doc):
             continue
         keys = mesh_keys if table == "mesh" else TABLES[table]
         data[table] = _check_table(table, doc.get(table, {}), keys)
+    plot = data.get("plot", {})
+    if plot.get("figure") == "shock-lines" and (kind, scene) != ("exact", "xz"):
+        raise CaseError("plot.figure", "shock-lines", "only for kind = 'exact', scene = 'xz'")
 
     _resolve_flow(data)
     if compare == "exact" and kind != "dg":

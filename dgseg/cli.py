@@ -50,6 +50,17 @@ def _parser() -> argparse.ArgumentParser:
         "--restart", action="store_true", help="continue from the last saved step in OUTDIR"
     )
     r.add_argument("--scheduler", default=None, help="dask scheduler address (kind = 'sweep')")
+    r.add_argument("--no-plot", action="store_true", help="skip the [plot] table's figures")
+    pl = sub.add_parser(
+        "plot",
+        help="write the figures of a case",
+        description=(
+            "Write the PNGs a case's [plot] table asks for (phi snapshots with exact shock lines, "
+            "or figure 1's shock lines), from the outputs in OUTDIR."
+        ),
+    )
+    pl.add_argument("case", help="the case file (TOML)")
+    pl.add_argument("-o", "--outdir", default="out", help="where the outputs are (default: out)")
     return p
 
 
@@ -97,6 +108,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"dgseg: {case.name}: " + _summary_line(summary))
         print(f"dgseg: wrote {outdir / case.name}.{{xdmf,h5,json}}")
+    if "plot" in case.data and not args.no_plot:
+        return cmd_plot(args)
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """``dgseg plot``: the figures of a case from its outputs."""
+    from .case import Case
+    from .figures import plot_case
+
+    case = Case.from_toml(args.case)
+    if case.kind in ("dpm", "sweep"):
+        raise CaseError("kind", case.kind, "figures of particle runs are written by dgseg run")
+    for res in plot_case(case, Path(args.outdir)):
+        print(f"dgseg: wrote {res['path']}")
     return 0
 
 
@@ -109,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     old = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        return cmd_run(args)
+        return cmd_run(args) if args.command == "run" else cmd_plot(args)
     except CaseError as e:
         print(f"dgseg: error: {e}", file=sys.stderr)
         return 2

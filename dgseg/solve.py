@@ -13,6 +13,7 @@ become objects.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -242,7 +243,10 @@ def output_mesh(semi: Column1D | Section2D, nsub: int) -> OutputMesh:
 class SaveCallback(Callback):
     """Write the state every ``every`` time units (and at the end) to XDMF/HDF5 and JSON."""
 
-    def __init__(self, writer: XdmfSeriesWriter, omesh: OutputMesh, every: float, on_save):
+    def __init__(
+        self, writer: XdmfSeriesWriter, omesh: OutputMesh, every: float, t_end: float, on_save
+    ):
+        self.t_end = t_end
         self.writer = writer
         self.omesh = omesh
         self.every = every
@@ -273,8 +277,14 @@ class SaveCallback(Callback):
             self.next_output = n * self.every
         return False
 
-    def finalize(self, state: State) -> None:  # noqa: D102
-        if state.stop_reason != "diverged" and state.t > self.last_saved:
+    def finalize(self, state: State) -> None:
+        """Save the final state of a run that ended normally (at t_end, or steady).
+
+        A diverged state is not saved, nor one reached when an interrupt arrived (its U and t
+        may come from different steps): the saved steps are all complete and consistent.
+        """
+        ended = state.stop_reason in ("steady", "callback") or state.t >= self.t_end * (1.0 - 1e-14)
+        if ended and state.stop_reason != "diverged" and state.t > self.last_saved:
             self._save(state)
 
 
@@ -497,7 +507,8 @@ def run(
         )
 
     def on_save(state: State) -> None:
-        state_box["s"] = state
+        # a snapshot: the State object itself keeps changing after this step
+        state_box["s"] = dataclasses.replace(state, U=state.U.copy())
         fill_summary(state, "running")
         summary["mass_integral_at_save"] = {
             "time": state.t,
@@ -507,7 +518,7 @@ def run(
         atomic_write_text(paths["json"], json.dumps(summary, indent=2, default=float))
 
     if write:
-        callbacks.append(SaveCallback(writer, omesh, case.output.every, on_save))
+        callbacks.append(SaveCallback(writer, omesh, case.output.every, case.time.end, on_save))
     callbacks.append(steady_cb)
     if not quiet:
         callbacks.append(ProgressCallback(case.time.end))
@@ -526,8 +537,9 @@ def run(
             callbacks,
             admissible=admissibility_check(semi, case.solver.limiter),
         )
-    except SolverDiverged:
+    except SolverDiverged as e:
         status = "diverged"
+        summary["message"] = str(e)
         raise
     except KeyboardInterrupt:
         status = "interrupted"

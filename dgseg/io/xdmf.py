@@ -11,16 +11,23 @@ Layout of ``NAME.h5``:
 Geometry and Topology items pointing at the shared ``/mesh`` datasets (no XInclude, which not
 every reader resolves).
 
-Nothing is lost: each step opens the HDF5 file, appends, flushes and closes it, and the XDMF
-file is rewritten through a temporary file and an atomic rename, so after a stop or a crash
-both describe exactly the steps completed.  SIGINT and SIGTERM are held back while a step is
-written and delivered right after.
+Nothing is lost, and nothing is left half-written: a step is appended to a copy of the HDF5
+file (``NAME.h5.tmp``), which is flushed to disk and then renamed over ``NAME.h5``; the XDMF file
+is rewritten the same way afterwards.  So at every instant ``NAME.h5`` is a complete, closed
+HDF5 file, and ``NAME.xdmf`` lists only steps it holds: a kill -9, a crash or a full disk in the
+middle of a write leaves the previous version.  HDF5 itself has no journal, which is why the
+file is never modified in place.  The copy costs O(file size) per step; past
+``COPY_LIMIT_BYTES`` (512 MiB) steps are appended in place instead (then a crash during a write
+can still damage the file; the run prints a note when it switches).  SIGINT and SIGTERM are
+held back while a step is written and delivered right after.
 """
 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
+import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -30,6 +37,8 @@ import h5py
 import numpy as np
 
 Array = np.ndarray
+
+COPY_LIMIT_BYTES = 512 * 2**20
 
 XDMF_CELL = {3: "Triangle", 4: "Quadrilateral", 2: "Polyline", 1: "Polyvertex"}
 
@@ -94,10 +103,11 @@ class XdmfSeriesWriter:
                 self.steps.append((float(t), sorted(f[f"steps/{i:06d}"].keys())))
 
     def write_step(self, t: float, fields: dict[str, Array], raw: dict[str, Array] | None = None):
-        """Append step ``t`` with point ``fields`` and ``raw`` arrays; flush both files."""
+        """Append step ``t`` with point ``fields`` and ``raw`` arrays (module docstring)."""
         i = len(self.steps)
-        with signals_deferred():
-            with h5py.File(self.h5_path, "a") as f:
+
+        def append(path: Path) -> None:
+            with h5py.File(path, "a") as f:
                 for key, value in fields.items():
                     f[f"steps/{i:06d}/{key}"] = np.asarray(value, dtype=float)
                 for key, value in (raw or {}).items():
@@ -106,19 +116,48 @@ class XdmfSeriesWriter:
                 ds = f["time"]
                 ds.resize((i + 1,))
                 ds[i] = t
-                f.flush()
+
+        with signals_deferred():
+            self._update(append)
             self.steps.append((float(t), sorted(fields)))
             self._write_xdmf()
 
+    def _update(self, change) -> None:
+        """Apply ``change(path)`` to a copy of the HDF5 file and rename it into place."""
+        if self.h5_path.stat().st_size > COPY_LIMIT_BYTES:
+            if not getattr(self, "_noted", False):
+                print(
+                    f"dgseg: {self.h5_path.name} is over {COPY_LIMIT_BYTES >> 20} MiB: appending "
+                    "steps in place from now on",
+                    file=sys.stderr,
+                )
+                self._noted = True
+            change(self.h5_path)
+            return
+        tmp = self.h5_path.with_name(self.h5_path.name + ".tmp")
+        try:
+            shutil.copyfile(self.h5_path, tmp)
+            change(tmp)
+            with open(tmp, "rb+") as f:
+                os.fsync(f.fileno())
+            os.replace(tmp, self.h5_path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+
     def truncate(self, nsteps: int) -> None:
         """Forget steps after the first ``nsteps`` (used by restart)."""
-        with signals_deferred():
-            with h5py.File(self.h5_path, "a") as f:
+
+        def cut(path: Path) -> None:
+            with h5py.File(path, "a") as f:
                 for i in range(nsteps, len(self.steps)):
                     for group in ("steps", "raw"):
                         if f"{group}/{i:06d}" in f:
                             del f[f"{group}/{i:06d}"]
                 f["time"].resize((nsteps,))
+
+        with signals_deferred():
+            self._update(cut)
             self.steps = self.steps[:nsteps]
             self._write_xdmf()
 

@@ -1,0 +1,148 @@
+"""Figures of the paper's kind from a case and its outputs (``dgseg plot``, ``[plot]`` tables).
+
+* ``plot.figure = "field"``: phi(x, z) snapshots (TBT14 figure 2) at ``plot.times`` and at the
+  last saved step, read back from ``NAME.h5`` (the DG coefficients, evaluated on a sampling grid
+  of 2 (p + 1) points per element edge) with the exact shock lines over the last step where an
+  exact solution exists (constant S).  Scene z: one space-time picture phi(t, z).
+* ``plot.figure = "shock-lines"`` (kind exact, scene xz): TBT14 figure 1, the shock lines of the
+  case's flux beside Gray & Thornton's for each ``plot.phi0``.
+
+Every function returns what it drew (``dgseg.plots`` reads it back from the artists), so tests can
+compare the picture's data with the solver's.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from .case import Case
+from .errors import CaseError
+from .plots import exact_overlay, plot_field, plot_figure1
+
+Array = np.ndarray
+
+
+def _steps(h5_path: Path) -> Array:
+    if not h5_path.exists():
+        raise CaseError("plot", str(h5_path), "no outputs to plot: run the case first")
+    with h5py.File(h5_path, "r") as f:
+        return f["time"][()]
+
+
+def _pick(times: Array, wanted: list[float]) -> list[int]:
+    """Indices of the saved steps nearest to the wanted times, plus the last step."""
+    idx = [int(np.argmin(np.abs(times - t))) for t in wanted]
+    idx.append(len(times) - 1)
+    return sorted(set(idx))
+
+
+def sampling_grid(semi, per_element: int) -> tuple[Array, Array]:
+    """Cell centres of a grid with ``per_element`` cells per element edge (1-D x, z arrays)."""
+    s = (np.arange(per_element) + 0.5) / per_element
+    z = (semi.z0[:, None] + semi.hz * s).ravel() if hasattr(semi, "hz") else None
+    x = (semi.x0[:, None] + semi.hx * s).ravel() if hasattr(semi, "hx") else None
+    if z is None:
+        z = (semi.z0[:, None] + semi.h * s).ravel()
+    return x, z
+
+
+def plot_case(case: Case, outdir: str | Path = "out") -> list[dict[str, Any]]:
+    """Write the PNGs the case's ``[plot]`` table asks for; returns what each one drew."""
+    outdir = Path(outdir)
+    plot = case.data.get("plot") or {"figure": "field", "exact_lines": True}
+    if plot["figure"] == "shock-lines":
+        phi0s = plot.get("phi0") or [case.inflow.phi0]
+        res = plot_figure1(
+            outdir / f"{case.name}.png",
+            s=case.mixture.size_ratio,
+            a=case.mixture.a,
+            S=case.S,
+            phi0s=phi0s,
+            alpha=case.flow.alpha,
+        )
+        return [res]
+    if case.kind == "exact":
+        return _plot_exact_field(case, outdir, plot)
+    return _plot_dg_fields(case, outdir, plot)
+
+
+def _exact_lines(case: Case, x: Array) -> dict | None:
+    if case.flow.shear_rate != "constant" or case.scene != "xz":
+        return None
+    from .exact_run import exact_solution
+    from .physics import make_velocity
+
+    velocity = make_velocity(case.flow.velocity, case.flow.alpha)
+    return exact_overlay(exact_solution(case), x, velocity)
+
+
+def _plot_dg_fields(case: Case, outdir: Path, plot: dict) -> list[dict[str, Any]]:
+    from .solve import build_semidiscretisation, evaluate
+
+    h5 = outdir / f"{case.name}.h5"
+    times = _steps(h5)
+    semi = build_semidiscretisation(case)
+    per = 2 * (case.solver.order + 1)
+    x, z = sampling_grid(semi, per)
+    out = []
+    with h5py.File(h5, "r") as f:
+        if case.scene == "z":
+            U = np.stack([f[f"raw/{i:06d}/coefficients"][()] for i in range(len(times))])
+            phi = np.stack([evaluate(semi, u, None, z) for u in U], axis=1)  # (nz, nt)
+            res = plot_field(
+                outdir / f"{case.name}.png",
+                times,
+                z,
+                phi,
+                title=f"{case.name}: phi(t, z)",
+                xlabel="t",
+            )
+            return [res]
+        X, Z = np.meshgrid(x, z)
+        for i in _pick(times, plot.get("times", [])):
+            U = f[f"raw/{i:06d}/coefficients"][()]
+            phi = evaluate(semi, U, X, Z)
+            last = i == len(times) - 1
+            lines = _exact_lines(case, x) if (last and plot["exact_lines"]) else None
+            res = plot_field(
+                outdir / f"{case.name}-t{times[i]:g}.png",
+                x,
+                z,
+                phi,
+                shocks=lines,
+                title=f"{case.name}: t = {times[i]:g}"
+                + (" (exact shocks in white)" if lines else ""),
+                figsize=(10.0, 3.0),
+            )
+            res["time"] = float(times[i])
+            res["step"] = i
+            out.append(res)
+    return out
+
+
+def _plot_exact_field(case: Case, outdir: Path, plot: dict) -> list[dict[str, Any]]:
+    from .exact_run import exact_at
+
+    if case.scene == "z":
+        t = np.linspace(0.0, case.time.end, 201)
+        z = (np.arange(4 * case.mesh.nz) + 0.5) / (4 * case.mesh.nz)
+        phi = np.stack([exact_at(case, ti, None, z) for ti in t], axis=1)
+        return [plot_field(outdir / f"{case.name}.png", t, z, phi, xlabel="t", title=case.name)]
+    x = (np.arange(4 * case.mesh.nx) + 0.5) * case.mesh.length / (4 * case.mesh.nx)
+    z = (np.arange(4 * case.mesh.nz) + 0.5) / (4 * case.mesh.nz)
+    X, Z = np.meshgrid(x, z)
+    lines = _exact_lines(case, x) if plot["exact_lines"] else None
+    res = plot_field(
+        outdir / f"{case.name}.png",
+        x,
+        z,
+        exact_at(case, 0.0, X, Z),
+        shocks=lines,
+        title=f"{case.name} (exact)",
+        figsize=(10.0, 3.0),
+    )
+    return [res]
