@@ -19,7 +19,9 @@ def test_every_key_is_documented_with_its_default():
             row = next(
                 line for line in DOC.splitlines() if line.startswith(f"| `{table}.{name}` |")
             )
-            if isinstance(key.default, int | float | str):
+            if isinstance(key.default, bool):
+                assert f"`{str(key.default).lower()}`" in row, row  # TOML spelling
+            elif isinstance(key.default, int | float | str):
                 assert repr(key.default).replace("'", '"') in row, row
 
 
