@@ -1,0 +1,360 @@
+"""``[time] mode = "steady"``: the steady state of a scene-xz case by marching in x.
+
+The steady law ``(u phi)_x - (S F(phi))_z = 0`` becomes ``phi_x + (-S(z(psi)) F(phi))_psi = 0`` in
+the depth-integrated coordinate ``psi = int_0^z u`` (``dgseg.dg.marching``, ``docs/steady.md``):
+x plays the role of time, the inflow profile at x = 0 is the initial condition, and the same DG
+machinery as the time-dependent solver (``tables_1d``, the Godunov flux, the TVB and Zhang-Shu
+limiters, ``ssp_step`` through ``integrate``) advances it from x = 0 to x = length.  There is no
+time and no approach to the steady state: the slow layers near the base (u -> 0 for alpha = 0
+and for the Bagnold profile), which set how long the time-dependent run takes, cost nothing
+extra here.
+
+The marched solution is sampled at the Gauss points in x of the case's 2-D mesh (the march lands
+on them) and L2-projected onto the same Q_p elements, (nz, nx, nb) coefficients, so that
+:meth:`dgseg.solve.Result.phi_at_points`, the XDMF/HDF5 writer and whatever reads a
+time-dependent run work unchanged.  The projection of a shock overshoots; the Zhang-Shu scaling
+(which keeps the cell means) brings it back into [0, 1] as the time-dependent run's limiter does.
+
+Outputs are those of ``dgseg.solve.run`` with one step (written at time 0.0, as the exact steady
+solutions of ``dgseg.exact_run`` are): ``NAME.xdmf``, ``NAME.h5`` (``raw/000000/coefficients``
+plus the march itself: ``psi_faces``, ``march_x``, ``march_coefficients``) and ``NAME.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .case import Case
+from .dg.limiters import bounds_limiter, tvb_limiter_1d
+from .dg.marching import PsiMarch1D, mapped_faces, uniform_faces
+from .dg.semidiscretisation import Section2D
+from .dg.tables import _quad_element, eval_basis, gauss, tables_1d
+from .dg.timestepping import Callback, State, integrate
+from .errors import CaseError
+from .io.xdmf import XdmfSeriesWriter, atomic_write_text
+from .solve import (
+    Result,
+    build_semidiscretisation,
+    inflow_profile,
+    machine_info,
+    mass,
+    output_mesh,
+    phi_range,
+    prepare_outdir,
+)
+
+Array = np.ndarray
+
+PSI_MESHES = ("mapped", "uniform")
+
+
+@dataclass
+class March:
+    """A finished x-march: the psi discretisation, the states at the stations and counters."""
+
+    march: PsiMarch1D
+    x: Array  # (nst,) stations (the Gauss points in x of the 2-D mesh), ascending
+    states: Array  # (nst, n, nb) coefficients at the stations
+    U_end: Array  # (n, nb) coefficients at x = length
+    dx: float
+    steps: int
+    rhs_evaluations: int
+    wall: float
+    flux_in: float
+    flux_out: float
+
+
+class _Stations(Callback):
+    """Make the march land on the stations and keep the state there."""
+
+    def __init__(self, xs: Array) -> None:
+        self.xs = np.asarray(xs, dtype=float)
+        self.i = 0
+        self.states: list[Array] = []
+
+    def next_time(self, state: State) -> float:  # noqa: D102
+        return float(self.xs[self.i]) if self.i < self.xs.size else math.inf
+
+    def after_step(self, state: State, U_old: Array) -> bool:  # noqa: D102
+        while self.i < self.xs.size and state.t >= self.xs[self.i] * (1.0 - 1e-13):
+            self.states.append(state.U.copy())
+            self.i += 1
+        return False
+
+
+class _Progress(Callback):
+    """Print x, steps and wall time every few seconds."""
+
+    def __init__(self, length: float, interval: float = 2.0) -> None:
+        self.length = length
+        self.interval = interval
+        self.last = time.perf_counter()
+
+    def after_step(self, state: State, U_old: Array) -> bool:  # noqa: D102
+        now = time.perf_counter()
+        if now - self.last >= self.interval:
+            self.last = now
+            print(
+                f"  x = {state.t:.4g} / {self.length:.4g}  steps {state.step}"
+                f"  wall {state.wall:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+        return False
+
+
+def psi_discretisation(
+    case: Case, semi: Section2D, psi_mesh: str = "uniform", refine: int = 1
+) -> PsiMarch1D:
+    """The 1-D DG discretisation on psi for a scene-xz case (same flux, S, degree).
+
+    ``psi_mesh = "uniform"`` (default): ``refine * nz`` equal elements in psi.  Near the base
+    they are coarse in z (``z ~ sqrt(psi)`` for alpha = 0) and near the surface fine, but the L1
+    error in (x, z) is the same as on the mapped mesh (``docs/steady.md``) at a fraction of the
+    x-steps.  ``"mapped"``: the faces are psi of the z faces of the case's mesh, each z row cut
+    into ``refine`` equal parts (the z resolution of the 2-D mesh everywhere; for alpha = 0 the
+    base element is only ``(hz/refine)**2`` wide in psi, which sets the x-step); the same
+    resolution as the time-dependent solver, for like-for-like comparisons.
+    """
+    if psi_mesh not in PSI_MESHES:
+        raise ValueError(f"psi_mesh must be one of {PSI_MESHES}, got {psi_mesh!r}")
+    if refine < 1:
+        raise ValueError(f"refine must be a positive integer, got {refine}")
+    n = semi.nz * refine
+    if psi_mesh == "mapped":
+        faces = mapped_faces(np.linspace(0.0, 1.0, n + 1), semi.velocity.psi)
+    else:
+        faces = uniform_faces(n)
+    tables = tables_1d(semi.tables.p)
+    if semi.S_of_z is None:
+        return PsiMarch1D(tables, faces, semi.flux, S=semi.S)
+    S_of_z, z_of_psi = semi.S_of_z, semi.velocity.z_of_psi
+    return PsiMarch1D(tables, faces, semi.flux, S_of_psi=lambda psi: S_of_z(z_of_psi(psi)))
+
+
+def march_limiter(case: Case, march: PsiMarch1D):
+    """The stage limiter of ``solver.limiter`` on the psi mesh.
+
+    The TVB threshold ``M h**2`` takes the smallest element (the stricter choice on a
+    non-uniform mesh; irrelevant for the default M = 0, the TVD minmod limiter).
+    """
+    t = march.tables
+    kind = case.solver.limiter
+    if kind == "none":
+        return lambda U: 0
+    if kind == "bounds":
+        return lambda U: bounds_limiter(U, t)
+    h = float(march.h.min())
+    M = case.solver.tvb_M
+
+    def limit(U: Array) -> int:
+        return tvb_limiter_1d(U, t, h, M) + bounds_limiter(U, t)
+
+    return limit
+
+
+def _admissible(march: PsiMarch1D, limiter: str):
+    def check(U: Array) -> str:
+        if not np.all(np.isfinite(U)):
+            return "the solution is not finite (NaN/Inf): reduce solver.cfl"
+        if limiter == "none":
+            return ""
+        m = march.means(U)
+        if m.min() < -1e-10 or m.max() > 1.0 + 1e-10:
+            return f"a cell mean left [0, 1] ({m.min():.3g}, {m.max():.3g}): reduce solver.cfl"
+        return ""
+
+    return check
+
+
+def march_x(
+    case: Case,
+    semi: Section2D,
+    stations: Array,
+    *,
+    psi_mesh: str = "uniform",
+    refine: int = 1,
+    quiet: bool = True,
+) -> March:
+    """March the inflow profile from x = 0 to ``case.mesh.length``, landing on ``stations``."""
+    march = psi_discretisation(case, semi, psi_mesh, refine)
+    phi_in = inflow_profile(case)
+    z_of_psi = semi.velocity.z_of_psi
+    U0 = march.project(lambda psi: phi_in(z_of_psi(psi)))
+    limit = march_limiter(case, march)
+    limit(U0)  # the projection of a step overshoots
+    dx = case.solver.cfl * march.stable_dx()
+    if not math.isfinite(dx):  # no segregation: phi(x, psi) = phi_in(psi)
+        dx = case.mesh.length
+    rec = _Stations(stations)
+    callbacks: list[Callback] = [rec]
+    if not quiet:
+        callbacks.append(_Progress(case.mesh.length))
+    t0 = time.perf_counter()
+    final = integrate(
+        U0,
+        0.0,
+        case.mesh.length,
+        dx,
+        march.rhs,
+        limit,
+        case.solver.integrator,
+        callbacks,
+        admissible=_admissible(march, case.solver.limiter),
+    )
+    wall = time.perf_counter() - t0
+    if len(rec.states) != len(stations):
+        raise RuntimeError(f"march recorded {len(rec.states)} of {len(stations)} stations")
+    return March(
+        march=march,
+        x=np.asarray(stations, dtype=float),
+        states=np.stack(rec.states),
+        U_end=final.U,
+        dx=dx,
+        steps=final.step,
+        rhs_evaluations=final.rhs_evaluations,
+        wall=wall,
+        flux_in=march.flux_integral(U0),
+        flux_out=march.flux_integral(final.U),
+    )
+
+
+def x_quadrature(semi: Section2D, nqx: int) -> tuple[Array, Array, Array]:
+    """Gauss points and weights on [0, 1] and the physical stations (nx * nqx,), ascending."""
+    sx, wx = gauss(nqx)
+    xs = (semi.x0[:, None] + semi.hx * sx[None, :]).ravel()
+    return sx, wx, xs
+
+
+def project_to_section(
+    semi: Section2D, m: March, sx: Array, wx: Array, nqz: int = 16, limit: bool = True
+) -> Array:
+    """L2 projection of the marched phi(x, psi(z)) onto the Q_p elements of ``semi``.
+
+    Tensor Gauss rule: the ``nqx`` stations per element in x (where the march stopped) times
+    ``nqz`` points per row in z (the psi-element containing each is found once).  ``limit``
+    applies the Zhang-Shu scaling into [0, 1] (cell means unchanged).
+    """
+    t = semi.tables
+    nqx = sx.size
+    sz, wz = gauss(nqz)
+    z = (semi.z0[:, None] + semi.hz * sz[None, :]).ravel()  # (nz * nqz,)
+    psi = semi.velocity.psi(z)
+    mar = m.march
+    j = np.clip(np.searchsorted(mar.faces, psi, side="right") - 1, 0, mar.n - 1)
+    X = np.clip((psi - mar.psi0[j]) / mar.h[j], 0.0, 1.0)
+    from .dg.tables import _line_element
+
+    V1 = eval_basis(_line_element, mar.tables.p, X[None, :])[0]  # (npts, nb1)
+    vals = np.einsum("pb,spb->sp", V1, m.states[:, j, :])  # (nst, npts)
+    f = vals.reshape(semi.nx, nqx, semi.nz, nqz).transpose(2, 0, 1, 3)
+    f = f.reshape(semi.nz, semi.nx, nqx * nqz)
+    V2 = eval_basis(_quad_element, t.p, np.vstack([np.repeat(sx, nqz), np.tile(sz, nqx)]))[0]
+    W = np.repeat(wx, nqz) * np.tile(wz, nqx)
+    U = (f * W) @ V2 @ t.Minv
+    if limit:
+        bounds_limiter(U, t)
+    return U
+
+
+def residual_2d(semi: Section2D, U: Array) -> float:
+    """Domain mean of |d(cell mean)/dt| of the 2-D scheme at U (0 for its own steady state)."""
+    L, _ = semi.rhs(U)
+    return float(np.abs(L @ semi.tables.mean).sum() * semi.cell_measure / semi.length)
+
+
+def run_steady(
+    case: Case,
+    outdir: str | os.PathLike = "out",
+    *,
+    force: bool = False,
+    quiet: bool = False,
+    write: bool = True,
+    psi_mesh: str = "uniform",
+    refine: int = 1,
+    nqx: int | None = None,
+    nqz: int = 16,
+) -> Result:
+    """Steady state of a scene-xz case by x-marching (module docstring); writes like ``run``.
+
+    ``psi_mesh``/``refine``: see :func:`psi_discretisation`.  ``nqx`` (default ``p + 2``, at
+    least 3) Gauss stations per element in x and ``nqz`` points per row in z for the L2
+    projection onto the case's mesh.
+    """
+    if case.kind != "dg" or case.scene != "xz":
+        raise CaseError("time.mode", "steady", "only for kind = 'dg', scene = 'xz'")
+    start = time.perf_counter()
+    outdir = Path(outdir)
+    paths = prepare_outdir(case, outdir, force) if write else {}
+    semi = build_semidiscretisation(case)
+    p = semi.tables.p
+    sx, wx, xs = x_quadrature(semi, nqx or max(p + 2, 3))
+    m = march_x(case, semi, xs, psi_mesh=psi_mesh, refine=refine, quiet=quiet)
+    U = project_to_section(semi, m, sx, wx, nqz, limit=case.solver.limiter != "none")
+    lo, hi = phi_range(semi, U)
+    scale = max(abs(m.flux_in), 1e-300)
+    summary: dict[str, Any] = {
+        "version": __version__,
+        "case": case.to_dict(),
+        "status": "completed",
+        "mode": "steady",
+        "dofs": semi.ndofs,
+        "dt": None,
+        "machine": machine_info(),
+        "wall_time": 0.0,
+        "march_wall_time": m.wall,
+        "steps": m.steps,
+        "rhs_evaluations": m.rhs_evaluations,
+        "final_time": 0.0,
+        "phi_min": lo,
+        "phi_max": hi,
+        "mass_final": mass(semi, U),
+        "species_flux_in": m.flux_in,
+        "species_flux_out": m.flux_out,
+        "mass_balance": abs(m.flux_out - m.flux_in) / scale,
+        "steady": True,
+        "steady_rate": None,
+        "residual_2d": residual_2d(semi, U),
+        "saved_steps": 1 if write else 0,
+        "psi_mesh": psi_mesh,
+        "psi_elements": m.march.n,
+        "march_dofs": m.march.ndofs,
+        "march_length": case.mesh.length,
+        "dx": m.dx,
+        "stations": int(xs.size),
+    }
+    if write:
+        omesh = output_mesh(semi, case.output.subcells)
+        writer = XdmfSeriesWriter(
+            outdir, case.name, omesh.points, omesh.cells, attrs={"dgseg": __version__}
+        )
+        writer.write_step(
+            0.0,
+            {"phi": omesh.values(U)},
+            {
+                "coefficients": U,
+                "psi_faces": m.march.faces,
+                "march_x": m.x,
+                "march_coefficients": m.states,
+            },
+        )
+    summary["wall_time"] = time.perf_counter() - start
+    if write:
+        atomic_write_text(paths["json"], json.dumps(summary, indent=2, default=float))
+    if not quiet:
+        print(
+            f"  steady: {m.steps} x-steps of {m.dx:.3g} on {m.march.n} psi elements, "
+            f"wall {summary['wall_time']:.2f} s",
+            file=sys.stderr,
+        )
+    return Result(summary, U, semi, case, paths)
