@@ -41,11 +41,9 @@ def cpu_model() -> str:
 def measure(s: float, box, develop: float, steps: int, threads_list, seed: int = 1) -> dict:
     L, W, H = box
     contact = Contact()
-    base = make_base(L, W, seed, contact=contact, threads=max(threads_list))
+    base = make_base(L, W, seed, contact=contact)
     mix = Mixture.paper(s, 1.0, 0.5, L * W * H)
-    sim = build_chute(
-        mix, (L, W), 26.0, seed, contact=contact, base=base, threads=max(threads_list)
-    )
+    sim = build_chute(mix, (L, W), 26.0, seed, contact=contact, base=base)
     t0 = time.perf_counter()
     sim.advance(int(round(develop / sim.dt)))
     dev_wall = time.perf_counter() - t0

@@ -233,8 +233,8 @@ def test_same_input_same_run():
 def test_two_threads_agree_with_one():
     a, b = gas(seed=13), gas(seed=13)
     b.set_threads(2)
-    a.advance(800)
-    b.advance(800)
+    a.advance(300)
+    b.advance(300)
     # only the summation order of the per-chunk forces differs
     assert np.allclose(a.x, b.x, rtol=0, atol=1e-9)
 

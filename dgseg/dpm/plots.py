@@ -19,6 +19,13 @@ def _fig3_axes(ax, series: dict, title: str, steady_from: float | None = None) -
     ax.plot(t, series["com_1"] / scale, color="tab:red", label=r"COM$_1$")
     ax.plot(t, series["com_2"] / scale, color="tab:blue", label=r"COM$_2$")
     ax.plot(t, series["com_bulk"] / scale, color="tab:green", label=r"COM$_B$")
+    late = t >= min(10.0, 0.05 * t[-1]) if t.size else t
+    if late.any():  # the initial dilute fill would squash the plot: range of the flowing part
+        vals = np.concatenate([series[k][late] for k in ("com_1", "com_2", "com_bulk")]) / scale
+        vals = vals[np.isfinite(vals)]
+        if vals.size:
+            pad = 0.05 * (vals.max() - vals.min() + 1e-9)
+            ax.set_ylim(vals.min() - pad, vals.max() + pad)
     if steady_from is not None and np.isfinite(steady_from):
         ax.axvline(steady_from, color="0.6", ls=":", lw=1)
     ax.set_xlabel(r"$t\ /\ \sqrt{d_m/g}$")
