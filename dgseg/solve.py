@@ -171,21 +171,21 @@ def domain_measure(semi: Column1D | Section2D) -> float:
 
 
 def admissibility_check(semi: Column1D | Section2D, limiter: str):
-    """Divergence test: NaN/Inf anywhere, or (with a bounds limiter) a mean outside [0, 1].
+    """Divergence test after every step: NaN/Inf anywhere, or a cell mean far outside [0, 1].
 
-    The Zhang-Shu theorem keeps the means in [0, 1] below the stable CFL; a mean outside (beyond
-    round-off) means the step was too large, and the run stops rather than blow up silently.
+    With a bounds limiter the means stay in [0, 1] below the stable CFL (Zhang & Shu 2010); the
+    limiter clips means that leave it, which :class:`BalanceCallback` then sees as lost mass.
+    Without a limiter, means beyond [-1, 2] can only come from an unstable step.
     """
     t = semi.tables
+    lo_ok, hi_ok = (-1.0, 2.0) if limiter == "none" else (-1e-10, 1.0 + 1e-10)
 
     def check(U: Array) -> str:
         if not np.all(np.isfinite(U)):
-            return "the solution is not finite (NaN/Inf): reduce solver.cfl"
-        if limiter == "none":
-            return ""
+            return "the solution is not finite (NaN/Inf): reduce solver.cfl to 1 or below"
         m = U @ t.mean
         lo, hi = float(m.min()), float(m.max())
-        if lo < -1e-10 or hi > 1.0 + 1e-10:
+        if lo < lo_ok or hi > hi_ok:
             return (
                 f"a cell mean left [0, 1] (min {lo:.3g}, max {hi:.3g}): the time step is above "
                 "the stable limit, reduce solver.cfl to 1 or below"
@@ -193,6 +193,34 @@ def admissibility_check(semi: Column1D | Section2D, limiter: str):
         return ""
 
     return check
+
+
+class BalanceCallback(Callback):
+    """Stop the run when the species-1 balance opens: mass(t) - mass(0) != int inflow dt.
+
+    The scheme conserves to round-off (about 1e-15 per step), so a relative defect above
+    ``tol`` (1e-8) means a limiter had to clip a cell mean, i.e. the step was unstable.
+    """
+
+    def __init__(self, semi, mass0: float, inflow_before: float, tol: float = 1e-8):
+        self.semi = semi
+        self.mass0 = mass0
+        self.inflow_before = inflow_before
+        self.tol = tol
+
+    def after_step(self, state: State, U_old: Array) -> bool:  # noqa: D102
+        m = mass(self.semi, state.U)
+        inflow = self.inflow_before + state.inflow_integral
+        scale = max(abs(self.mass0), abs(m), abs(inflow), 1e-300)
+        defect = abs(m - self.mass0 - inflow) / scale
+        if defect > self.tol:
+            state.stop_reason = "diverged"
+            raise SolverDiverged(
+                f"at t = {state.t:.6g} (step {state.step}): the species-1 balance is off by "
+                f"{defect:.2e} (relative): the time step is above the stable limit, reduce "
+                "solver.cfl to 1 or below"
+            )
+        return False
 
 
 # --------------------------------------------------------------------------------------------
@@ -520,6 +548,7 @@ def run(
     if write:
         callbacks.append(SaveCallback(writer, omesh, case.output.every, case.time.end, on_save))
     callbacks.append(steady_cb)
+    callbacks.insert(0, BalanceCallback(semi, mass0, inflow_before))
     if not quiet:
         callbacks.append(ProgressCallback(case.time.end))
     limiter = make_limiter(case, semi)

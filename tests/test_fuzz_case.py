@@ -1,0 +1,66 @@
+"""Fuzz the case parser with hypothesis: any document either validates or raises CaseError
+(never another exception), and CaseError messages are one line naming a key."""
+
+import tomllib
+
+from conftest import SECTION
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import dgseg
+from dgseg.case import TABLES
+
+scalars = st.one_of(
+    st.none(), st.booleans(), st.integers(-10**6, 10**6),
+    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=12),
+    st.lists(st.floats(-2, 2), max_size=3),
+)
+keys = st.sampled_from(
+    ["name", "scene", "kind", "compare"] + [f"{t}.{k}" for t, ks in TABLES.items() for k in ks]
+    + ["mixture.sizeratio", "flow.s", "bogus", "mesh.nx.extra"]
+)
+
+
+def apply(doc, dotted, value):
+    node = doc
+    parts = dotted.split(".")
+    for part in parts[:-1]:
+        nxt = node.get(part)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            node[part] = nxt
+        node = nxt
+    if value is None:
+        node.pop(parts[-1], None)
+    else:
+        node[parts[-1]] = value
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(keys, scalars), min_size=1, max_size=4))
+def test_parser_never_crashes(changes):
+    import copy
+
+    doc = copy.deepcopy(SECTION)
+    for k, v in changes:
+        apply(doc, k, v)
+    try:
+        case = dgseg.Case.from_dict(doc)
+    except dgseg.CaseError as e:
+        msg = str(e)
+        assert "\n" not in msg and " = " in msg
+        return
+    assert case.name and case.to_dict()["kind"] in ("dg", "exact", "dpm", "sweep")
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(max_size=200))
+def test_arbitrary_text_is_refused_cleanly(text):
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return
+    try:
+        dgseg.Case.from_dict(doc)
+    except dgseg.CaseError as e:
+        assert "\n" not in str(e)
