@@ -147,9 +147,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except RuntimeError as e:
         from .dg.timestepping import SolverDiverged
+        from .dpm import BlowUp
 
-        if isinstance(e, SolverDiverged):
-            print(f"dgseg: solver stopped: {e}", file=sys.stderr)
+        if isinstance(e, SolverDiverged | BlowUp):
+            print(f"dgseg: solver stopped: {e}; outputs up to then are kept", file=sys.stderr)
             return 1
         raise
     finally:

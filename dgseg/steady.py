@@ -17,7 +17,13 @@ time-dependent run work unchanged.  The projection of a shock overshoots; the Zh
 
 Outputs are those of ``dgseg.solve.run`` with one step (written at time 0.0, as the exact steady
 solutions of ``dgseg.exact_run`` are): ``NAME.xdmf``, ``NAME.h5`` (``raw/000000/coefficients``
-plus the march itself: ``psi_faces``, ``march_x``, ``march_coefficients``) and ``NAME.json``.
+plus the march itself: ``psi_faces``, ``march_x``, ``march_coefficients``) and ``NAME.json``
+with every key ``run`` writes.  Their steady-mode meaning: ``steps``/``rhs_evaluations`` count
+x-steps, ``final_time`` is 0.0, ``mass_balance`` is ``|int phi dpsi (x = L) - int phi dpsi
+(x = 0)|`` relative (the species-1 flux, conserved by the march), ``mass_initial = mass_final``
+is ``int phi dx dz`` of the projection and ``boundary_inflow = 0`` (no time elapses), so a
+transient ``--restart`` from a steady output keeps a consistent balance; ``steady_rate`` is
+None (no time step) and ``residual_2d`` the mean |d phi/dt| of the 2-D scheme at the projection.
 """
 
 from __future__ import annotations
@@ -303,6 +309,7 @@ def run_steady(
     U = project_to_section(semi, m, sx, wx, nqz, limit=case.solver.limiter != "none")
     lo, hi = phi_range(semi, U)
     scale = max(abs(m.flux_in), 1e-300)
+    m2d = mass(semi, U)
     summary: dict[str, Any] = {
         "version": __version__,
         "case": case.to_dict(),
@@ -318,7 +325,10 @@ def run_steady(
         "final_time": 0.0,
         "phi_min": lo,
         "phi_max": hi,
-        "mass_final": mass(semi, U),
+        "mass_initial": m2d,
+        "mass_final": m2d,
+        "boundary_inflow": 0.0,
+        "mass_integral_at_save": {"time": 0.0, "mass": m2d, "inflow": 0.0},
         "species_flux_in": m.flux_in,
         "species_flux_out": m.flux_out,
         "mass_balance": abs(m.flux_out - m.flux_in) / scale,

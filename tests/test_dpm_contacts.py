@@ -253,3 +253,9 @@ def test_blow_up_names_time_and_particle():
     )
     with pytest.raises(BlowUp, match=r"blow-up at t = [0-9.e-]+: particle [01] overlaps"):
         sim.advance(1000)
+
+
+def test_escaped_particle_is_a_blow_up():
+    """A particle absurdly far above the others would need a gigantic cell grid: refused."""
+    with pytest.raises(BlowUp, match="escaped"):
+        Simulation([[1.0, 1.0, 0.0], [1.0, 1.0, 1e8]], [0.5, 0.5], RHO, [1, 1], (10, 10))

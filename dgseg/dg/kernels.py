@@ -72,8 +72,56 @@ def resolve(backend: str | None) -> str:
 
 # fastmath without nnan/ninf: NaNs must survive (the divergence check looks for them)
 _FM = {"reassoc", "contract"}
-_jit = numba.njit(cache=True, fastmath=_FM)
-_pjit = numba.njit(cache=True, fastmath=_FM, parallel=True)
+
+
+def threads() -> int:
+    """Threads the kernels use: 1 unless ``set_threads(n)`` / ``DGSEG_THREADS=n`` asked for more.
+
+    One by default: on a shared machine a parallel region waits for its slowest thread, and a
+    descheduled thread costs a time slice (milliseconds) per call -- 100 times a whole RHS.
+    """
+    return _state["threads"]
+
+
+def set_threads(n: int) -> None:
+    """Run the kernels on ``n`` threads (numba ``prange``; capped by ``NUMBA_NUM_THREADS``)."""
+    n = max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
+    _state["threads"] = n
+    if n > 1:
+        numba.set_num_threads(n)
+
+
+_state["threads"] = 1
+set_threads(int(os.environ.get("DGSEG_THREADS", "1") or 1))
+
+
+class _Kernel:
+    """A kernel compiled twice, serial and with ``parallel=True``; the call picks by threads().
+
+    The serial copy gets its own name so that numba's on-disk cache keeps the two apart.
+    """
+
+    def __init__(self, py_func):
+        import types
+
+        serial = types.FunctionType(
+            py_func.__code__, py_func.__globals__, py_func.__name__ + "_serial"
+        )
+        serial.__qualname__ = py_func.__qualname__ + "_serial"
+        serial.__doc__ = py_func.__doc__
+        self.serial = numba.njit(cache=True, fastmath=_FM)(serial)
+        self.parallel = numba.njit(cache=True, fastmath=_FM, parallel=True)(py_func)
+        self.__doc__ = py_func.__doc__
+        self.__name__ = py_func.__name__
+        self.__wrapped__ = py_func
+
+    def __call__(self, *args):
+        if _state["threads"] > 1:
+            return self.parallel(*args)
+        return self.serial(*args)
+
+
+_pjit = _Kernel
 
 
 @numba.njit(cache=True, fastmath=_FM, inline="always")
@@ -85,19 +133,24 @@ def _F(phi, k, e):
 
 
 @numba.njit(cache=True, fastmath=_FM, inline="always")
-def _godunov_z(phiL, phiR, b, k, e, phie, ge_unit):
-    """Godunov flux of ``g = b F`` (a z-face); ``ge_unit = F(phie)`` at the maximum of F."""
+def _godunov_z_sel(phiL, phiR, b, k, e, phie, ge):
+    """Godunov flux of ``g = b F`` at a z-face, written with selects (it vectorises).
+
+    ``phie`` is the maximum of F and ``ge = b F(phie)``; as ``riemann.godunov_flux`` with a = 0.
+    """
     gL = b * _F(phiL, k, e)
     gR = b * _F(phiR, k, e)
-    if phiL <= phiR:
-        g = min(gL, gR)
-        if b != 0.0 and phiL <= phie <= phiR:
-            g = min(g, b * ge_unit)
-    else:
-        g = max(gL, gR)
-        if b != 0.0 and phiR <= phie <= phiL:
-            g = max(g, b * ge_unit)
-    return g
+    lo = min(phiL, phiR)
+    hi = max(phiL, phiR)
+    gmin = min(gL, gR)
+    gmax = max(gL, gR)
+    inside = (b != 0.0) & (lo <= phie) & (phie <= hi)
+    gmin = min(gmin, ge) if inside else gmin
+    gmax = max(gmax, ge) if inside else gmax
+    return gmin if phiL <= phiR else gmax
+
+
+BLOCK = 128  # elements per block of the blocked kernels (transposed, vectorised)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -106,41 +159,65 @@ def _godunov_z(phiL, phiR, b, k, e, phie, ge_unit):
 
 
 @_pjit
-def rhs_1d(U, out, Vq, Bq, cq, Thi, Tlo, Lhi, Llo, Sf, k, e, phie, ge_unit, top, bot):
-    """``out = dU/dt`` of the column: volume term then the interior-face Godunov fluxes.
+def volume_1d(U, out, Vq, Bq, cq, Thi, Tlo, k, e, top, bot):
+    """Volume term of the column into ``out``, traces at the element ends into ``top``/``bot``.
 
-    ``Bq = Dq Minv / h``, ``cq[j, q] = -S(z_q) w_q`` (volume), ``L* = T* Minv / h`` (lifting),
-    ``Sf`` the segregation number at the nz - 1 interior faces; ``top``/``bot`` are scratch.
+    ``Bq = Dq Minv / h``, ``cq[j, q] = -S(z_q) w_q``; p = 0 passes no volume points.  Blocks of
+    ``BLOCK`` elements, transposed to (nb, block) so the inner loops vectorise.
     """
     nz, nb = U.shape
     nq = Vq.shape[0]
+    nblk = (nz + BLOCK - 1) // BLOCK
+    for blk in prange(nblk):
+        j0 = blk * BLOCK
+        n = min(BLOCK, nz - j0)
+        Ut = np.empty((nb, n))
+        acc = np.zeros((nb, n))
+        ph = np.empty(n)
+        for i in range(n):
+            for b in range(nb):
+                Ut[b, i] = U[j0 + i, b]
+        for q in range(nq):
+            ph[:] = 0.0
+            for b in range(nb):
+                v = Vq[q, b]
+                for i in range(n):
+                    ph[i] += v * Ut[b, i]
+            for i in range(n):
+                ph[i] = cq[j0 + i, q] * _F(ph[i], k, e)
+            for b in range(nb):
+                w = Bq[q, b]
+                for i in range(n):
+                    acc[b, i] += ph[i] * w
+        for i in range(n):
+            t = 0.0
+            s = 0.0
+            for b in range(nb):
+                out[j0 + i, b] = acc[b, i]
+                t += Thi[b] * Ut[b, i]
+                s += Tlo[b] * Ut[b, i]
+            top[j0 + i] = t
+            bot[j0 + i] = s
+
+
+@_pjit
+def faces_1d(out, top, bot, Lhi, Llo, Sf, k, e, phie, ge1):
+    """Godunov fluxes at the nz - 1 interior faces, lifted into ``out`` (walls carry none).
+
+    ``L* = T* Minv / h``, ``Sf`` the segregation number at the interior faces.
+    """
+    nz, nb = out.shape
     for j in prange(nz):
-        for b in range(nb):
-            out[j, b] = 0.0
-        if nq > 0:
-            for q in range(nq):
-                phi = 0.0
-                for b in range(nb):
-                    phi += Vq[q, b] * U[j, b]
-                g = cq[j, q] * _F(phi, k, e)
-                for b in range(nb):
-                    out[j, b] += g * Bq[q, b]
-        t = 0.0
-        s = 0.0
-        for b in range(nb):
-            t += Thi[b] * U[j, b]
-            s += Tlo[b] * U[j, b]
-        top[j] = t
-        bot[j] = s
-    for j in prange(nz):
+        Gs = 0.0
+        Gn = 0.0
         if j > 0:  # face below element j
-            G = _godunov_z(top[j - 1], bot[j], -Sf[j - 1], k, e, phie, ge_unit)
-            for b in range(nb):
-                out[j, b] += G * Llo[b]
+            bs = -Sf[j - 1]
+            Gs = _godunov_z_sel(top[j - 1], bot[j], bs, k, e, phie, bs * ge1)
         if j < nz - 1:  # face above
-            G = _godunov_z(top[j], bot[j + 1], -Sf[j], k, e, phie, ge_unit)
-            for b in range(nb):
-                out[j, b] -= G * Lhi[b]
+            bn = -Sf[j]
+            Gn = _godunov_z_sel(top[j], bot[j + 1], bn, k, e, phie, bn * ge1)
+        for b in range(nb):
+            out[j, b] += Gs * Llo[b] - Gn * Lhi[b]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -211,21 +288,6 @@ def volume_2d(U, out, Vq, BX, BZ, cx, cz, k, e, seg, TE, TW, TN, TS, tE, tW, tN,
                     tS[j, f, i] += ts * u
 
 
-@numba.njit(cache=True, fastmath=_FM, inline="always")
-def _godunov_z_sel(phiL, phiR, b, k, e, phie, ge):
-    """:func:`_godunov_z` without branches (selects vectorise); ``ge = b F(phie)``."""
-    gL = b * _F(phiL, k, e)
-    gR = b * _F(phiR, k, e)
-    lo = min(phiL, phiR)
-    hi = max(phiL, phiR)
-    gmin = min(gL, gR)
-    gmax = max(gL, gR)
-    inside = (b != 0.0) & (lo <= phie) & (phie <= hi)
-    gmin = min(gmin, ge) if inside else gmin
-    gmax = max(gmax, ge) if inside else gmax
-    return gmin if phiL <= phiR else gmax
-
-
 @_pjit
 def faces_2d(out, tE, tW, tN, tS, ghost, uf, wfx, Sf, wfz, k, e, phie, ge1, seg, LE, LW, LN, LS):
     """Add the lifted face fluxes to ``out``; returns the inflow rate (x = 0 minus x = L).
@@ -291,54 +353,79 @@ def faces_2d(out, tE, tW, tN, tS, ghost, uf, wfx, Sf, wfz, k, e, phie, ge1, seg,
 def bounds_kernel(U, Vc, mean, one, vcmax, lo, hi):
     """Zhang-Shu scaling into [lo, hi] in place (see ``limiters.bounds_limiter``); count.
 
-    A cheap test first: ``|phi - mean| <= sum_b |U_b - mean one_b| max_c |Vc[c, b]|`` at the
-    check points; elements whose bound stays 1e-14 inside [lo, hi] are left alone, the others get
-    the full check (which is then exactly the reference computation).
+    Blocks of ``BLOCK`` elements, transposed to (nb, block).  A cheap test first:
+    ``|phi - mean| <= sum_b |U_b - mean one_b| max_c |Vc[c, b]|`` at the check points; a block
+    whose elements all stay 1e-14 inside [lo, hi] by this bound is left alone.  Otherwise the
+    values at the check points are computed for the block (vectorised) and the elements that
+    leave [lo, hi] are scaled exactly as in the reference.
     """
     ne, nb = U.shape
     nc = Vc.shape[0]
+    nblk = (ne + BLOCK - 1) // BLOCK
     count = 0
-    for el in prange(ne):
-        m = 0.0
-        for b in range(nb):
-            m += mean[b] * U[el, b]
-        dev = 0.0
-        for b in range(nb):
-            dev += abs(U[el, b] - m * one[b]) * vcmax[b]
-        if m - dev > lo + 1e-14 and m + dev < hi - 1e-14:
-            continue
-        vmin = np.inf
-        vmax = -np.inf
-        for c in range(nc):
-            v = 0.0
+    for blk in prange(nblk):
+        e0 = blk * BLOCK
+        n = min(BLOCK, ne - e0)
+        Ut = np.empty((nb, n))
+        m = np.zeros(n)
+        for i in range(n):
             for b in range(nb):
-                v += Vc[c, b] * U[el, b]
-            vmin = min(vmin, v)
-            vmax = max(vmax, v)
-        if not (vmin < lo or vmax > hi):
-            # NaN values compare False, as in the reference
-            continue
-        mc = min(max(m, lo), hi)
-        th_hi = (hi - mc) / (vmax - mc) if vmax > hi else 1.0
-        th_lo = (mc - lo) / (mc - vmin) if vmin < lo else 1.0
-        th = min(th_hi, th_lo)
-        th = min(max(th, 0.0), 1.0)
-        if not np.isfinite(th):
-            th = 0.0
+                Ut[b, i] = U[e0 + i, b]
         for b in range(nb):
-            mp = mc * one[b]
-            U[el, b] = mp + th * (U[el, b] - mp)
-        count += 1
+            w = mean[b]
+            for i in range(n):
+                m[i] += w * Ut[b, i]
+        dev = np.zeros(n)
+        for b in range(nb):
+            o = one[b]
+            vm = vcmax[b]
+            for i in range(n):
+                dev[i] += abs(Ut[b, i] - m[i] * o) * vm
+        inside = True
+        for i in range(n):
+            if not (m[i] - dev[i] > lo + 1e-14 and m[i] + dev[i] < hi - 1e-14):
+                inside = False
+        if inside:
+            continue
+        vmin = np.full(n, np.inf)
+        vmax = np.full(n, -np.inf)
+        v = np.empty(n)
+        for c in range(nc):
+            v[:] = 0.0
+            for b in range(nb):
+                w = Vc[c, b]
+                for i in range(n):
+                    v[i] += w * Ut[b, i]
+            for i in range(n):
+                vmin[i] = min(vmin[i], v[i])
+                vmax[i] = max(vmax[i], v[i])
+        for i in range(n):
+            # NaN values compare False, as in the reference
+            if not (vmin[i] < lo or vmax[i] > hi):
+                continue
+            mc = min(max(m[i], lo), hi)
+            th_hi = (hi - mc) / (vmax[i] - mc) if vmax[i] > hi else 1.0
+            th_lo = (mc - lo) / (mc - vmin[i]) if vmin[i] < lo else 1.0
+            th = min(th_hi, th_lo)
+            th = min(max(th, 0.0), 1.0)
+            if not np.isfinite(th):
+                th = 0.0
+            for b in range(nb):
+                mp = mc * one[b]
+                U[e0 + i, b] = mp + th * (Ut[b, i] - mp)
+            count += 1
     return count
 
 
 @numba.njit(cache=True, fastmath=_FM, inline="always")
 def _minmod_tvb(s, dp, dm, Mh2):
+    """``limiters.minmod_tvb`` for scalars (signs compared without ``np.sign``)."""
     if abs(s) <= Mh2:
         return s
-    ss = np.sign(s)
-    if ss == np.sign(dp) and ss == np.sign(dm):
-        return ss * min(abs(s), min(abs(dp), abs(dm)))
+    if s > 0.0 and dp > 0.0 and dm > 0.0:
+        return min(s, min(dp, dm))
+    if s < 0.0 and dp < 0.0 and dm < 0.0:
+        return max(s, max(dp, dm))
     return 0.0
 
 

@@ -90,17 +90,17 @@ class Column1D:
         t = self.tables
         Mh = t.Minv / self.h
         nq = 0 if t.p == 0 else t.Vq.shape[0]  # the volume term vanishes for p = 0
-        self._kq = (
+        k, e, phie, ge = _flux_params(self.flux)
+        self._kvol = (
             np.ascontiguousarray(t.Vq[:nq]),
             np.ascontiguousarray((t.Dq @ Mh)[:nq]),
             np.ascontiguousarray(np.broadcast_to(-self.Sq * t.wq, (self.nz, t.Vq.shape[0]))),
             t.Thi.copy(),
             t.Tlo.copy(),
-            t.Thi @ Mh,
-            t.Tlo @ Mh,
-            _padded(self.Sf, self.nz - 1),
-            *_flux_params(self.flux),
+            k,
+            e,
         )
+        self._kface = (t.Thi @ Mh, t.Tlo @ Mh, _padded(self.Sf, self.nz - 1), k, e, phie, ge)
         self._top = np.empty(self.nz)
         self._bot = np.empty(self.nz)
 
@@ -119,10 +119,19 @@ class Column1D:
         """``dU/dt`` and the boundary inflow rate of species 1 (zero: walls)."""
         if self.backend == "numba":
             out = np.empty(self.shape)
-            Uc = np.ascontiguousarray(U, dtype=float)
-            kernels.rhs_1d(Uc, out, *self._kq, self._top, self._bot)
+            self.rhs_volume(np.ascontiguousarray(U, dtype=float), out)
+            self.rhs_faces(out)
             return out, 0.0
         return self.rhs_numpy(U)
+
+    def rhs_volume(self, U: Array, out: Array) -> None:
+        """Fast path, part 1: volume term into ``out`` and the end traces (kept inside)."""
+        kernels.volume_1d(U, out, *self._kvol, self._top, self._bot)
+
+    def rhs_faces(self, out: Array) -> float:
+        """Fast path, part 2: lifted Godunov fluxes added to ``out``; the inflow rate (0)."""
+        kernels.faces_1d(out, self._top, self._bot, *self._kface)
+        return 0.0
 
     def rhs_numpy(self, U: Array) -> tuple[Array, float]:
         """The reference implementation of :meth:`rhs` (readable numpy)."""

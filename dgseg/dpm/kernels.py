@@ -26,7 +26,8 @@ OVERLAP = 2
 NONFINITE = 3
 ESCAPED = 4
 
-MAX_CELLS = 50_000_000
+# more cells than this means the particle extent in z is absurd for the number of particles
+MIN_CELL_LIMIT = 1_000_000
 
 
 @njit(cache=True)
@@ -64,7 +65,7 @@ def rebuild(
     ncx = max(1, int(Lx / csize))
     ncy = max(1, int(Ly / csize))
     ncz = int((zhi - zlo) / csize) + 1
-    if ncz * ncx * ncy > MAX_CELLS:
+    if ncz * ncx * ncy > max(MIN_CELL_LIMIT, 64 * n_all):
         return -1
     wx = Lx / ncx
     wy = Ly / ncy
