@@ -1,0 +1,140 @@
+"""Helpers shared by the DG benchmarks: threads, timing by medians, machine record, output.
+
+Import this module before numpy: it pins the BLAS thread pools to one thread (so that the numpy
+reference backend is measured on one core, like the numba kernels with one thread) unless the
+caller set them already.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import resource
+import statistics
+import sys
+import time
+from collections.abc import Callable
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+HERE = pathlib.Path(__file__).resolve().parent
+ROOT = HERE.parent
+RESULTS = HERE / "results"
+sys.path.insert(0, str(ROOT))
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+
+MIN_REPEATS = 3
+
+
+def set_threads(n: int) -> int:
+    """Run the DG kernels on ``n`` threads (``dgseg.dg.kernels.set_threads``); the number set."""
+    from dgseg.dg import kernels
+
+    kernels.set_threads(n)
+    return kernels.threads()
+
+
+def median_time(
+    f: Callable[[], object],
+    setup: Callable[[], object] | None = None,
+    min_repeats: int | None = None,
+    max_repeats: int = 50,
+    budget: float = 0.3,
+) -> float:
+    """Median wall seconds of ``f(setup())`` (or ``f()``) over repeats fitting in ``budget``.
+
+    Medians, not means: the machine is shared and a slow outlier says nothing about the code.
+    ``min_repeats`` defaults to ``MIN_REPEATS`` (quick modes set it to 1).
+    """
+    if min_repeats is None:
+        min_repeats = MIN_REPEATS
+    times: list[float] = []
+    spent = 0.0
+    while len(times) < max_repeats and (len(times) < min_repeats or spent < budget):
+        arg = setup() if setup is not None else None
+        t0 = time.perf_counter()
+        f(arg) if setup is not None else f()
+        dt = time.perf_counter() - t0
+        times.append(dt)
+        spent += dt
+    return statistics.median(times)
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process in MB (Linux reports ru_maxrss in kB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def machine(threads: int | None = None) -> dict:
+    """``dgseg.solve.machine_info()`` plus numba, the threads used and the load at the start."""
+    from dgseg.solve import machine_info
+
+    info = machine_info()
+    info.update(
+        numba=numba.__version__,
+        logical_cpus=os.cpu_count(),
+        numba_threads_available=numba.config.NUMBA_NUM_THREADS,
+        blas_threads=os.environ.get("OPENBLAS_NUM_THREADS"),
+        load_average=list(os.getloadavg()),
+        date_utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    )
+    if threads is not None:
+        info["cores_used"] = threads
+    return info
+
+
+def write_json(
+    name: str, data: dict, outdir: pathlib.Path | str | None, quick: bool
+) -> pathlib.Path:
+    """Write ``NAME.json`` (``NAME_quick.json`` in quick mode) and return its path."""
+    out = pathlib.Path(outdir) if outdir is not None else RESULTS
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{name}{'_quick' if quick else ''}.json"
+    path.write_text(json.dumps(data, indent=2, default=_default) + "\n")
+    return path
+
+
+def png_path(name: str, outdir: pathlib.Path | str | None, quick: bool) -> pathlib.Path:
+    out = pathlib.Path(outdir) if outdir is not None else RESULTS
+    out.mkdir(parents=True, exist_ok=True)
+    return out / f"{name}{'_quick' if quick else ''}.png"
+
+
+def _default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def table(rows: list[dict], cols: list[tuple[str, str, str]]) -> str:
+    """Plain-text table: ``cols`` are (key, header, format) triples."""
+    head = [h for _, h, _ in cols]
+    body = []
+    for r in rows:
+        line = []
+        for key, _, fmt in cols:
+            v = r.get(key)
+            line.append("-" if v is None else (fmt.format(v) if fmt else str(v)))
+        body.append(line)
+    widths = [
+        max(len(h), *(len(b[i]) for b in body)) if body else len(h) for i, h in enumerate(head)
+    ]
+    out = ["  ".join(h.rjust(w) for h, w in zip(head, widths, strict=True))]
+    out.append("  ".join("-" * w for w in widths))
+    out += ["  ".join(c.rjust(w) for c, w in zip(b, widths, strict=True)) for b in body]
+    return "\n".join(out)
+
+
+def matplotlib_agg():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt

@@ -1,0 +1,171 @@
+"""Time to answer: figure 2(a) on 160 x 60 elements, p = 1, from the initial fill to steady state.
+
+    python benchmarks/time_to_answer.py            # figure 2(a) as shipped (160 x 60, p = 1)
+    python benchmarks/time_to_answer.py --quick    # 40 x 15, steady_tol 1e-5 (tests)
+
+``dgseg.run`` on ``cases/fig2a-homogeneous-simple-shear.toml`` with ``time.end`` raised so that
+the run stops at the steady state (``SteadyStateCallback``: domain-mean |d phi/dt| of the cell
+means below ``steady_tol = 1e-8``; the continuous TVB limiter converges to round-off), in memory
+(no output files).  Configurations:
+
+* ``numpy``: the reference backend (``dgseg.dg.kernels.use_backend("numpy")``, BLAS on one
+  thread) -- the solver as it was before the fast kernels;
+* ``numba``: the fused kernels on one thread (the default);
+* ``numba-2t``: the kernels on two threads (not in quick mode);
+* ``steady-mode/*``: ``[time] mode = "steady"`` (x-marching, ``dgseg/steady.py``) when it exists.
+
+Reported: wall time of the run, RHS evaluations (x-steps' RHS for the steady mode), steps, the
+final time, the L1 error against ``dgseg.exact.HomogeneousInflow`` (so that equal answers are
+compared) and the speed-up over the numpy backend.  Writes
+benchmarks/results/time_to_answer{,_quick}.{json,png}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import time
+
+import _common as C  # noqa: I001  (pins BLAS threads before numpy is imported)
+import numpy as np
+
+import dgseg
+from dgseg.dg import kernels
+from dgseg.exact import HomogeneousInflow, field_xz
+from dgseg.physics import LinearShear, SegregationFlux
+
+FIG2A = C.ROOT / "cases" / "fig2a-homogeneous-simple-shear.toml"
+
+
+def l1_error(case, res, n: int = 6) -> float:
+    """int |phi_h - phi| over [0, L] x [0, 1], n x n midpoints per element, row by row."""
+    semi = res.semi
+    sol = HomogeneousInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
+    s = (np.arange(n) + 0.5) / n
+    x = (semi.x0[:, None] + semi.hx * s).ravel()
+    err = 0.0
+    for j in range(semi.nz):
+        X, Z = np.meshgrid(x, semi.z0[j] + semi.hz * s)
+        err += float(
+            np.abs(
+                res.phi_at_points(X, Z) - field_xz(X, Z, sol, LinearShear(case.flow.alpha))
+            ).sum()
+        )
+    return err * semi.length / (x.size * n * semi.nz)
+
+
+def run_one(case, label: str, backend: str, threads: int) -> dict:
+    C.set_threads(threads)
+    with kernels.use_backend(backend):
+        t0 = time.perf_counter()
+        res = dgseg.run(case, write=False, quiet=True)
+        wall_total = time.perf_counter() - t0
+    C.set_threads(1)
+    s = res.summary
+    return {
+        "label": label,
+        "mode": case.time.mode,
+        "backend": backend,
+        "threads": threads,
+        "wall": s["wall_time"],
+        "wall_with_setup": wall_total,
+        "rhs_evaluations": s["rhs_evaluations"],
+        "steps": s["steps"],
+        "final_time": s["final_time"],
+        "steady": s.get("steady"),
+        "steady_rate": s.get("steady_rate"),
+        "mass_balance": s.get("mass_balance"),
+        "l1_error": l1_error(case, res),
+        "wall_per_rhs": s["wall_time"] / max(s["rhs_evaluations"], 1),
+        "dofs": res.semi.ndofs,
+    }
+
+
+def plot(rows: list[dict], path, title: str) -> None:
+    plt = C.matplotlib_agg()
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    labels = [r["label"] for r in rows]
+    walls = [r["wall"] for r in rows]
+    bars = ax.barh(labels, walls, color=["C3" if r["backend"] == "numpy" else "C0" for r in rows])
+    for b, r in zip(bars, rows, strict=True):
+        ax.text(
+            b.get_width(),
+            b.get_y() + b.get_height() / 2,
+            f" {r['wall']:.3g} s, {r['rhs_evaluations']} RHS, L1 {r['l1_error']:.2e}",
+            va="center",
+            fontsize=8,
+        )
+    ax.set_xscale("log")
+    ax.set_xlabel("wall time to the steady state [s]")
+    ax.set_xlim(min(walls) / 2, max(walls) * 30)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="40 x 15, steady_tol 1e-5")
+    ap.add_argument("--outdir", default=None, help="output directory (default benchmarks/results)")
+    ap.add_argument("--steady-tol", type=float, default=None)
+    args = ap.parse_args(argv)
+    base = dgseg.Case.from_toml(FIG2A)
+    tol = args.steady_tol or (1e-5 if args.quick else 1e-8)
+    changes = {"time.end": 200.0, "time.steady_tol": tol, "output.every": 200.0}
+    if args.quick:
+        changes.update({"mesh.nx": 40, "mesh.nz": 15})
+    case = base.replace(changes)
+    # warm-up: compile (or load from numba's cache) the kernels
+    dgseg.run(case.replace({"mesh.nx": 4, "mesh.nz": 2, "time.end": 0.05}), write=False, quiet=True)
+    configs = [("numpy", "numpy", 1), ("numba", "numba", 1)]
+    if not args.quick:
+        configs.append(("numba-2t", "numba", 2))
+    rows = []
+    for label, backend, threads in configs:
+        rows.append(run_one(case, label, backend, threads))
+        print(f"{label}: {rows[-1]['wall']:.2f} s, {rows[-1]['rhs_evaluations']} RHS", flush=True)
+    has_steady = importlib.util.find_spec("dgseg.steady") is not None
+    if has_steady:
+        sc = case.replace({"time.mode": "steady"})
+        dgseg.run(sc.replace({"mesh.nx": 4, "mesh.nz": 2}), write=False, quiet=True)  # warm-up
+        for backend in ("numpy", "numba"):
+            rows.append(run_one(sc, f"steady-mode/{backend}", backend, 1))
+            print(f"steady-mode/{backend}: {rows[-1]['wall']:.2f} s", flush=True)
+    ref = rows[0]["wall"]
+    for r in rows:
+        r["speedup_vs_numpy"] = ref / r["wall"] if r["wall"] > 0 else None
+    cols = [
+        ("label", "configuration", ""),
+        ("wall", "wall s", "{:.3f}"),
+        ("rhs_evaluations", "RHS", "{:d}"),
+        ("steps", "steps", "{:d}"),
+        ("final_time", "t end", "{:.3f}"),
+        ("wall_per_rhs", "s / RHS", "{:.2e}"),
+        ("l1_error", "L1 error", "{:.3e}"),
+        ("speedup_vs_numpy", "speed-up", "{:.1f}"),
+    ]
+    print(C.table(rows, cols))
+    mesh = f"{case.mesh.nx} x {case.mesh.nz}"
+    data = {
+        "benchmark": "time_to_answer",
+        "description": f"figure 2(a), {mesh}, p = {case.solver.order}, fill to steady state",
+        "quick": args.quick,
+        "machine": C.machine(threads=1),
+        "case": case.to_dict(),
+        "steady_tol": tol,
+        "steady_mode_available": has_steady,
+        "rows": rows,
+    }
+    path = C.write_json("time_to_answer", data, args.outdir, args.quick)
+    plot(
+        rows,
+        C.png_path("time_to_answer", args.outdir, args.quick),
+        f"figure 2(a) {mesh}, p = {case.solver.order}: fill to steady state (tol {tol:g})",
+    )
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
