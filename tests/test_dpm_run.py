@@ -196,6 +196,15 @@ def test_xdmf_reads_with_meshio(tiny):
         )
 
 
+def test_figure3_panels_from_finished_runs(tiny, tmp_path):
+    from dgseg.dpm import plots
+
+    out, _ = tiny
+    assert plots.main([str(tmp_path / "f3.png"), str(out / "tiny.json")]) == 0
+    assert (tmp_path / "f3.png").stat().st_size > 1000
+    assert plots.main([]) == 2
+
+
 def test_refuses_to_overwrite(tiny):
     out, _ = tiny
     with pytest.raises(CaseError, match="--force") as err:
@@ -281,3 +290,29 @@ def test_heavy_particles_sink(tmp_path):
         quiet=True,
     )
     assert res["D_com_final"] < -0.02
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("s", "r"), [(0.3, 0.3), (1.4, 1.4), (0.3, 1.4)])
+def test_extreme_ratios_are_stable_at_the_default_dt(s, r, tmp_path):
+    """The driver's range reaches mass ratios m1/m2 = 1/(r s^3) of 120 (s = r = 0.3): every pair
+    has the same tc, so dt = tc/50 stays stable. Measured largest overlaps: about 1 % of the
+    smaller diameter. (Slow: s = 0.3 means 370 small particles in this box.)"""
+    res = run_dpm_case(
+        doc(
+            "x",
+            size_ratio=s,
+            density_ratio=r,
+            box=[6.0, 4.0, 3.0],
+            end=8.0,
+            save_every=0.5,
+            snapshot_every=8.0,
+        ),
+        tmp_path,
+        quiet=True,
+    )
+    assert res["blowup"] is None and res["time_reached"] == pytest.approx(5.0)
+    assert res["max_overlap"] < 0.05
+    with h5py.File(tmp_path / "x.h5") as f:
+        assert np.all(np.isfinite(f["kinetic_energy"][()]))
+        assert f["kinetic_energy"][-1] < 5.0  # settled into a flow, not heated up

@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from ..errors import CaseError
-from . import diagnostics, output, plots
+from . import diagnostics, output
 from .chute import Mixture, build_chute, make_base
 from .params import validate_dpm
 from .system import BlowUp, Contact
@@ -190,6 +190,8 @@ def simulate(
     writer.close({"result": output.json.dumps(output.jsonable(result))})
     output.write_json(paths["json"], result)
     if rows:
+        from . import plots  # matplotlib only when a figure is made
+
         plots.figure3(
             {k: np.array([row[k] for row in rows]) for k in output.SERIES}, result, paths["png"]
         )
