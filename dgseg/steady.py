@@ -120,17 +120,17 @@ class _Progress(Callback):
 
 
 def psi_discretisation(
-    case: Case, semi: Section2D, psi_mesh: str = "uniform", refine: int = 1
+    case: Case, semi: Section2D, psi_mesh: str = "mapped", refine: int = 1
 ) -> PsiMarch1D:
     """The 1-D DG discretisation on psi for a scene-xz case (same flux, S, degree).
 
-    ``psi_mesh = "uniform"`` (default): ``refine * nz`` equal elements in psi.  Near the base
-    they are coarse in z (``z ~ sqrt(psi)`` for alpha = 0) and near the surface fine, but the L1
-    error in (x, z) is the same as on the mapped mesh (``docs/steady.md``) at a fraction of the
-    x-steps.  ``"mapped"``: the faces are psi of the z faces of the case's mesh, each z row cut
-    into ``refine`` equal parts (the z resolution of the 2-D mesh everywhere; for alpha = 0 the
-    base element is only ``(hz/refine)**2`` wide in psi, which sets the x-step); the same
-    resolution as the time-dependent solver, for like-for-like comparisons.
+    ``psi_mesh = "mapped"`` (default): the faces are psi of the z faces of the case's mesh, each
+    z row cut into ``refine`` equal parts: the z resolution of the time-dependent solver
+    everywhere, so the two routes agree closely (``docs/steady.md``: L1 difference 0.002 on
+    figure 2(e) at 40 x 15).  For alpha = 0 the base element is only ``(hz/refine)**2`` wide in
+    psi, and that sets the x-step.  ``"uniform"``: ``refine * nz`` equal elements in psi, up to
+    60x fewer x-steps for alpha = 0 and the same L1 error for constant S, but coarse in z near
+    the base (``z ~ sqrt(psi)``), which the slow segregation of figure 2(e-h) exposes.
     """
     if psi_mesh not in PSI_MESHES:
         raise ValueError(f"psi_mesh must be one of {PSI_MESHES}, got {psi_mesh!r}")
@@ -188,7 +188,7 @@ def march_x(
     semi: Section2D,
     stations: Array,
     *,
-    psi_mesh: str = "uniform",
+    psi_mesh: str = "mapped",
     refine: int = 1,
     quiet: bool = True,
 ) -> March:
@@ -286,7 +286,7 @@ def run_steady(
     force: bool = False,
     quiet: bool = False,
     write: bool = True,
-    psi_mesh: str = "uniform",
+    psi_mesh: str = "mapped",
     refine: int = 1,
     nqx: int | None = None,
     nqz: int = 16,

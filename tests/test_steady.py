@@ -58,16 +58,19 @@ def l1_error(case, res, n=12):
 def test_steady_mode_converges_to_exact(inflow, alpha, k):
     """L1 error on nz = 10, 20, 40 (hx = 0.1, 0.05, 0.025).
 
-    Measured (p = 1, TVD minmod, uniform psi mesh): finest errors 0.006-0.023, pairwise orders
-    0.63-1.7.  Shocks are smeared over a fixed number of elements, so the L1 error is O(h)
-    asymptotically (order 1) and approaches it from below on coarse meshes; a psi-form with a
-    wrong flux (e.g. divided by u) or a wrong map would not converge at all (order ~ 0, errors
-    O(0.1)).  Bounds: every pairwise order > 0.5, overall order > 0.65, finest error < 0.03.
+    Both psi meshes: uniform for alpha = 0 (the mapped one is hz**2 wide at the base there, so
+    it takes nz times more x-steps), mapped (the default) for alpha = 0.5.  Measured (p = 1,
+    TVD minmod): finest errors 0.006-0.023, pairwise orders 0.63-1.7.  Shocks are smeared over a
+    fixed number of elements, so the L1 error is O(h) asymptotically (order 1) and approaches
+    it from below on coarse meshes; a psi-form with a wrong flux (e.g. divided by u) or a wrong
+    map would not converge at all (order ~ 0, errors O(0.1)).  Bounds: every pairwise order
+    > 0.5, overall order > 0.65, finest error < 0.03.
     """
     errs = []
     for nz in (10, 20, 40):
         case = make_case(inflow, alpha, k, nz)
-        res = run_steady(case, write=False, quiet=True)
+        mesh = "uniform" if alpha == 0.0 else "mapped"
+        res = run_steady(case, write=False, quiet=True, psi_mesh=mesh)
         assert res.summary["mass_balance"] < 1e-12
         assert res.summary["phi_min"] >= -1e-14 and res.summary["phi_max"] <= 1 + 1e-14
         errs.append(l1_error(case, res))
