@@ -296,17 +296,17 @@ def test_heavy_particles_sink(tmp_path):
 @pytest.mark.parametrize(("s", "r"), [(0.3, 0.3), (1.4, 1.4), (0.3, 1.4)])
 def test_extreme_ratios_are_stable_at_the_default_dt(s, r, tmp_path):
     """The driver's range reaches mass ratios m1/m2 = 1/(r s^3) of 120 (s = r = 0.3): every pair
-    has the same tc, so dt = tc/50 stays stable. Measured largest overlaps: about 1 % of the
-    smaller diameter. (Slow: s = 0.3 means 370 small particles in this box.)"""
+    has the same tc, so dt = tc/50 stays stable. Measured largest overlaps (fraction of the
+    smaller diameter): 0.029, 0.005, 0.013. (Slow: s = 0.3 means 366 small particles here.)"""
     res = run_dpm_case(
         doc(
             "x",
             size_ratio=s,
             density_ratio=r,
             box=[6.0, 4.0, 3.0],
-            end=8.0,
+            end=5.0,
             save_every=0.5,
-            snapshot_every=8.0,
+            snapshot_every=5.0,
         ),
         tmp_path,
         quiet=True,

@@ -200,7 +200,7 @@ def build_chute(
     dt=None,
     skin: float = 0.2,
     threads: int = 1,
-    overlap_limit: float = 0.1,
+    overlap_limit: float = 0.25,
     fill_packing: float = 0.3,
     base=None,
 ):

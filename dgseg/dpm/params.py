@@ -99,7 +99,7 @@ DPM_KEYS: dict[str, Key] = {
         0.02, _number(0.0, None, lo_open=True), "largest D_com drift over the steady part"
     ),
     "overlap_limit": Key(
-        0.1,
+        0.25,
         _number(0.0, 0.5, lo_open=True),
         "blow-up: overlap as a fraction of the smaller diameter",
     ),

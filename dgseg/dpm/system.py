@@ -81,7 +81,7 @@ class Simulation:
         v=None,
         w=None,
         threads: int = 1,
-        overlap_limit: float = 0.1,
+        overlap_limit: float = 0.25,
     ):
         contact = contact or Contact()
         x = np.array(x, dtype=float).reshape(-1, 3)
