@@ -68,3 +68,24 @@ def test_tiny_sweep_stores_points_and_resumes(tmp_path, capsys):
     (tmp_path / "sw.json").unlink()
     with pytest.raises(CaseError, match="other"):
         run_sweep_case(doc, tmp_path, quiet=True)
+
+
+@pytest.mark.slow
+def test_sweep_on_an_existing_scheduler(tmp_path):
+    """``scheduler=ADDRESS`` sends the points to a running cluster; files come back to the
+    client's outdir."""
+    from dask.distributed import LocalCluster
+
+    doc = {
+        "name": "remote",
+        "kind": "sweep",
+        "sweep": {"size_ratios": [1.2], "density_ratios": [1.0]},
+        "dpm": {"box": [6.0, 4.0, 3.0], "end": 0.5, "save_every": 0.1, "snapshot_every": 0.5},
+    }
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0"
+    ) as cluster:
+        res = run_sweep_case(doc, tmp_path, quiet=True, scheduler=cluster.scheduler_address)
+    assert res["complete"] and list(res["points"]) == ["s1.2-r1"]
+    assert (tmp_path / "remote" / "s1.2-r1.h5").exists()
+    assert (tmp_path / "remote.png").exists()

@@ -167,7 +167,7 @@ def run_sweep_case(
                 n_workers=min(sw["workers"], len(todo)),
                 threads_per_worker=1,
                 processes=True,
-                dashboard_address=None,
+                dashboard_address=":0",
             )
             client = Client(cluster)
         futures = {}
