@@ -71,21 +71,35 @@ def test_tiny_sweep_stores_points_and_resumes(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_sweep_on_an_existing_scheduler(tmp_path):
+def test_sweep_on_an_existing_scheduler(tmp_path, monkeypatch):
     """``scheduler=ADDRESS`` sends the points to a running cluster; files come back to the
-    client's outdir."""
+    client's outdir. A point that fails is reported, the others are kept, a rerun does it."""
     from dask.distributed import LocalCluster
+
+    from dgseg.dpm import sweep
 
     doc = {
         "name": "remote",
         "kind": "sweep",
-        "sweep": {"size_ratios": [1.2], "density_ratios": [1.0]},
+        "sweep": {"size_ratios": [0.9, 1.2], "density_ratios": [1.0]},
         "dpm": {"box": [6.0, 4.0, 3.0], "end": 0.5, "save_every": 0.1, "snapshot_every": 0.5},
     }
+    real = sweep.simulate
+
+    def flaky(name, d, paths, **kw):
+        if d["size_ratio"] == 0.9:
+            raise RuntimeError("worker lost")
+        return real(name, d, paths, **kw)
+
     with LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0"
     ) as cluster:
+        monkeypatch.setattr(sweep, "simulate", flaky)  # in-process workers see the patch
         res = run_sweep_case(doc, tmp_path, quiet=True, scheduler=cluster.scheduler_address)
-    assert res["complete"] and list(res["points"]) == ["s1.2-r1"]
-    assert (tmp_path / "remote" / "s1.2-r1.h5").exists()
+        assert not res["complete"] and list(res["points"]) == ["s1.2-r1"]
+        assert "worker lost" in res["failed"]["s0.9-r1"]
+        assert (tmp_path / "remote" / "s1.2-r1.h5").exists()
+        monkeypatch.setattr(sweep, "simulate", real)
+        res = run_sweep_case(doc, tmp_path, quiet=True, scheduler=cluster.scheduler_address)
+    assert res["complete"] and sorted(res["points"]) == ["s0.9-r1", "s1.2-r1"]
     assert (tmp_path / "remote.png").exists()

@@ -25,6 +25,10 @@ from .run import output_paths, simulate
 from .system import BlowUp
 
 
+def _fmt(x, spec: str) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else format(x, spec)
+
+
 def point_name(s: float, r: float) -> str:
     return f"s{s:g}-r{r:g}"
 
@@ -156,6 +160,7 @@ def run_sweep_case(
         )
     wall0 = time.perf_counter()
     interrupted = False
+    failed: dict[tuple[float, float], str] = {}
     if todo:
         from dask.distributed import Client, LocalCluster, as_completed
 
@@ -178,20 +183,26 @@ def run_sweep_case(
                 futures[fut] = (s, r)
             for fut in as_completed(list(futures)):
                 s, r = futures[fut]
-                out = fut.result()
+                try:
+                    out = fut.result()
+                except Exception as e:  # a failed point stays undone; a rerun retries it
+                    failed[(s, r)] = f"{type(e).__name__}: {e}"
+                    if not quiet:
+                        print(f"  s = {s:g}, r = {r:g} FAILED: {failed[(s, r)]}", flush=True)
+                    continue
                 for ext, data in out["files"].items():
                     (pdir / f"{point_name(s, r)}.{ext}").write_bytes(data)
                 res = out["result"]
                 done[(s, r)] = res
                 write_summary(name, sw, d, done, summary_path, png_path, complete=False)
                 if not quiet:
-                    de = res.get("D_com_error")
                     print(
                         f"  [{len(done)}/{len(points)}] s = {s:g}, r = {r:g}: D_com = "
-                        f"{res['D_com']:+.4f} ± {de if de is None else round(de, 4)}"
+                        f"{_fmt(res.get('D_com'), '+.4f')} ± {_fmt(res.get('D_com_error'), '.4f')}"
                         f"{'' if res.get('steady') else ' (not steady)'}"
                         f"{' BLOW-UP' if res.get('blowup') else ''}; "
-                        f"{res['wall_time']:.0f} s; total {time.perf_counter() - wall0:.0f} s",
+                        f"{_fmt(res.get('wall_time'), '.0f')} s; "
+                        f"total {time.perf_counter() - wall0:.0f} s",
                         flush=True,
                     )
         except KeyboardInterrupt:
@@ -206,12 +217,14 @@ def run_sweep_case(
         name, sw, d, done, summary_path, png_path, complete=len(done) == len(points)
     )
     summary["interrupted"] = interrupted
+    summary["failed"] = {point_name(s, r): msg for (s, r), msg in failed.items()}
     summary["wall_time_this_run"] = time.perf_counter() - wall0
     output.write_json(summary_path, summary)
     if not quiet:
         f = summary["fit"]
         print(
-            f"  fitted a = {f['a']:.3g} ± {f['a_error']:.2g} from {f['n_points']} zero "
+            f"  fitted a = {_fmt(f['a'], '.3g')} ± {_fmt(f['a_error'], '.2g')} from "
+            f"{f['n_points']} zero "
             f"crossings; wrote {summary_path} and {png_path}",
             flush=True,
         )
