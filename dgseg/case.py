@@ -138,8 +138,9 @@ TABLES: dict[str, dict[str, Key]] = {
     },
     "solver": {
         "order": Key("int", 1, lo=0, hi=3, doc="polynomial degree p"),
-        "limiter": _choice("tvb", "none", "bounds", "tvb", doc="see docs/numerics.md"),
+        "limiter": _choice("venkat", "none", "bounds", "tvb", "venkat", doc="see docs/numerics.md"),
         "tvb_M": Key("float", 0.0, lo=0.0, doc="TVB constant M (0: TVD minmod)"),
+        "venkat_K": Key("float", 1.0, lo=0.0, doc="smooth limiter: eps^2 = (K h)^3"),
         "cfl": Key("float", 0.9, lo=0.0, lo_open=True, hi=10.0, doc="fraction of stable step"),
         "integrator": _choice("ssprk3", "euler", "ssprk2", "ssprk3", doc="SSP Runge-Kutta"),
     },
@@ -410,3 +411,30 @@ def _resolve_solver(data: dict[str, Any]) -> None:
             f"{dofs} degrees of freedom",
             f"needs about {need / 2**30:.1f} GiB, more than the {have / 2**30:.1f} GiB available",
         )
+
+
+def schema_markdown() -> str:
+    """The key tables of ``docs/case-format.md`` (``python -m dgseg.case`` prints them)."""
+
+    def default(k: Key) -> str:
+        if k.default is REQUIRED:
+            return "required"
+        if k.default is ABSENT:
+            return "—"
+        if isinstance(k.default, bool):
+            return f"`{str(k.default).lower()}`"
+        return "`" + repr(k.default).replace("'", '"') + "`"
+
+    head = ["| key | default | allowed | meaning |", "|---|---|---|---|"]
+    rows = list(head)
+    rows += [f"| `{n}` | {default(k)} | {k.allowed()} | {k.doc} |" for n, k in TOP.items()]
+    for table, keys in TABLES.items():
+        rows += ["", f"### `[{table}]`", "", *head]
+        rows += [
+            f"| `{table}.{n}` | {default(k)} | {k.allowed()} | {k.doc} |" for n, k in keys.items()
+        ]
+    return "\n".join(rows) + "\n"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(schema_markdown(), end="")

@@ -144,6 +144,14 @@ def make_limiter(case: Case, semi: Column1D | Section2D):
         return lambda U: 0
     if kind == "bounds":
         return lambda U: bounds_limiter(U, t)
+    if kind == "venkat":
+        from .dg.smooth_limiter import venkat_limiter_1d, venkat_limiter_2d
+
+        K = case.solver.venkat_K
+        if isinstance(semi, Column1D):
+            return lambda U: venkat_limiter_1d(U, t, semi.h, K) + bounds_limiter(U, t)
+        means = (semi.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
+        return lambda U: venkat_limiter_2d(U, t, semi.hx, semi.hz, K, means) + bounds_limiter(U, t)
     if isinstance(semi, Column1D):
 
         def limit(U: Array) -> int:

@@ -44,7 +44,7 @@ SECTION = {
     "inflow": {"kind": "homogeneous", "phi0": 0.6},
     "initial": {"kind": "uniform", "phi": 0.6},
     "mesh": {"length": 1.4, "nx": 14, "nz": 10},
-    "solver": {"order": 1, "limiter": "tvb", "cfl": 0.9, "integrator": "ssprk3"},
+    "solver": {"order": 1, "limiter": "venkat", "cfl": 0.9, "integrator": "ssprk3"},
     "time": {"end": 8.0, "steady_tol": 1e-9},
     "output": {"every": 8.0},
 }

@@ -6,23 +6,16 @@ import pytest
 from conftest import SECTION, section_case
 
 import dgseg
-from dgseg.case import TABLES, TOP, Case
+from dgseg.case import Case
 
 DOC = (Path(__file__).parents[1] / "docs" / "case-format.md").read_text()
 
 
 def test_every_key_is_documented_with_its_default():
-    for name in TOP:
-        assert f"| `{name}` |" in DOC
-    for table, keys in TABLES.items():
-        for name, key in keys.items():
-            row = next(
-                line for line in DOC.splitlines() if line.startswith(f"| `{table}.{name}` |")
-            )
-            if isinstance(key.default, bool):
-                assert f"`{str(key.default).lower()}`" in row, row  # TOML spelling
-            elif isinstance(key.default, int | float | str):
-                assert repr(key.default).replace("'", '"') in row, row
+    """docs/case-format.md carries the key tables generated from the schema, unchanged."""
+    from dgseg.case import schema_markdown
+
+    assert schema_markdown() in DOC
 
 
 def test_shipped_cases_validate():
@@ -46,8 +39,9 @@ def test_resolved_case_fills_defaults():
     d = Case.from_dict({k: v for k, v in SECTION.items() if k != "solver"}).to_dict()
     assert d["solver"] == {
         "order": 1,
-        "limiter": "tvb",
+        "limiter": "venkat",
         "tvb_M": 0.0,
+        "venkat_K": 1.0,
         "cfl": 0.9,
         "integrator": "ssprk3",
     }

@@ -88,3 +88,67 @@ def test_steady_l1_error_falls_under_refinement(alpha):
     print(alpha, errs, orders)
     assert np.all(np.diff(errs) < 0)
     assert orders.min() > 0.6, orders
+
+
+def graded_steady(nx, nz, k_size=1.26):
+    case = section_case(
+        inflow__kind="normally-graded",
+        flow__alpha=0.5,
+        mixture__size_ratio=k_size,
+        mesh__length=2.5,
+        mesh__nx=nx,
+        mesh__nz=nz,
+        time__end=10.0,
+    )
+    return case, dgseg.run(case, write=False, quiet=True)
+
+
+def test_graded_inflow_k2_steady_state():
+    """Normally graded inflow with k = s^a = 2.0004 (figure 2(c) parameters, alpha = 0.5, so
+    that u > 0 at the base and the steady state is reached in t ~ 7), smooth limiter: the base and
+    surface shocks that bound the expansion fan, and the interface after full segregation,
+    within one element of the exact lines; L1 error below 0.06 on 50 x 30 and falling under
+    refinement (25 x 15, 50 x 30, 100 x 60) with observed order > 0.6."""
+    from dgseg.exact import GradedInflow
+
+    errs = []
+    for nx, nz in [(25, 15), (50, 30), (100, 60)]:
+        case, res = graded_steady(nx, nz)
+        assert res.summary["steady"]
+        errs.append(l1_error_graded(case, res))
+        if nx != 50:
+            continue
+        sol = GradedInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
+        vel = LinearShear(0.5)
+        hz = 1.0 / nz
+        z = np.linspace(0.5 * hz, 1 - 0.5 * hz, 3000)
+        for x in np.linspace(0.3, case.mesh.length - 0.2, 12):
+            for name, psi in sol.shocks(np.array(x)).items():
+                if not np.isfinite(psi):
+                    continue
+                zs = float(vel.z_of_psi(psi))
+                if not 1.5 * hz < zs < 1 - 1.5 * hz:  # a shock just born at a wall
+                    continue
+                below = sol.phi(x, vel.psi(max(zs - 1e-6, 0.0)))
+                above = sol.phi(x, vel.psi(min(zs + 1e-6, 1.0)))
+                if abs(below - above) < 0.3:  # a weak shock is smeared, not located
+                    continue
+                cross = crossings_in_z(res, x, 0.5 * (below + above), z)
+                assert cross.size >= 1, (name, x)
+                assert np.min(np.abs(cross - zs)) < hz, (name, x, zs, cross)
+    # measured 0.097, 0.045, 0.026 (orders 1.1, 0.8): shocks cost O(h) in L1
+    assert errs[1] < 0.06
+    assert observed_orders([1 / 15, 1 / 30, 1 / 60], errs).min() > 0.6
+
+
+def l1_error_graded(case, res, n=6):
+    from dgseg.exact import GradedInflow
+
+    semi = res.semi
+    s = (np.arange(n) + 0.5) / n
+    x = (semi.x0[:, None] + semi.hx * s).ravel()
+    z = (semi.z0[:, None] + semi.hz * s).ravel()
+    X, Z = np.meshgrid(x, z)
+    sol = GradedInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
+    ex = field_xz(X, Z, sol, LinearShear(case.flow.alpha))
+    return float(np.abs(res.phi_at_points(X, Z) - ex).mean() * semi.length)
