@@ -145,6 +145,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("dgseg: interrupted; outputs so far are kept", file=sys.stderr)
         return 130
+    except OSError as e:  # disk full, permissions, ... while writing outputs
+        print(
+            f"dgseg: error: cannot write outputs ({e}); steps saved before are kept",
+            file=sys.stderr,
+        )
+        return 1
     except RuntimeError as e:
         from .dg.timestepping import SolverDiverged
         from .dpm import BlowUp

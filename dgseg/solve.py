@@ -581,13 +581,20 @@ def run(
     except KeyboardInterrupt:
         status = "interrupted"
         raise
+    except Exception as e:  # e.g. a full disk: say so in the JSON, keep what was saved
+        status = "failed"
+        summary["message"] = f"{type(e).__name__}: {e}"
+        raise
     finally:
         st = final or state_box.get("s")
         if st is not None and write:
             fill_summary(st, status)
             if status != "completed":
                 summary["stopped_at"] = st.t
-            atomic_write_text(paths["json"], json.dumps(summary, indent=2, default=float))
+            try:
+                atomic_write_text(paths["json"], json.dumps(summary, indent=2, default=float))
+            except OSError:
+                pass  # the disk may be full; the HDF5/XDMF files stay consistent
     if not write:
         fill_summary(final, status)
     if case.compare == "exact":

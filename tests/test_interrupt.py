@@ -136,3 +136,54 @@ def test_kill9_never_corrupts(tmp_path):
             assert f["time"].shape[0] >= len(times)
             for i in range(len(times)):
                 assert np.isfinite(f[f"steps/{i:06d}/phi"][()]).all()
+
+
+class DiskFull:
+    """An array-like whose conversion fails like a write to a full disk."""
+
+    def __array__(self, dtype=None, copy=None):
+        raise OSError(28, "No space left on device")
+
+
+def test_disk_full_mid_write_keeps_the_file(tmp_path):
+    from dgseg.io.xdmf import XdmfSeriesWriter
+
+    pts = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
+    w = XdmfSeriesWriter(tmp_path, "d", pts, np.array([[0, 1, 2, 3]]))
+    w.write_step(0.0, {"phi": np.zeros(4)})
+    w.write_step(1.0, {"phi": np.ones(4)}, {"coefficients": np.ones(3)})
+    with pytest.raises(OSError):
+        w.write_step(2.0, {"phi": np.full(4, 0.5), "bad": DiskFull()})
+    assert not (tmp_path / "d.h5.tmp").exists()
+    _, _, times, data = read_series(tmp_path / "d.xdmf")
+    assert times == [0.0, 1.0] and np.array_equal(data[1]["phi"], np.ones(4))
+    w.write_step(2.0, {"phi": np.full(4, 0.5)})  # and the run could go on
+    assert read_series(tmp_path / "d.xdmf")[2] == [0.0, 1.0, 2.0]
+
+
+def test_cli_reports_disk_full_in_one_line(tmp_path, monkeypatch, capsys):
+    import shutil as _shutil
+
+    from dgseg.cli import main
+    from dgseg.io import xdmf
+
+    calls = {"n": 0}
+    real = _shutil.copyfile
+
+    def copyfile(src, dst):
+        calls["n"] += 1
+        if calls["n"] > 3:
+            raise OSError(28, "No space left on device", str(dst))
+        return real(src, dst)
+
+    monkeypatch.setattr(xdmf.shutil, "copyfile", copyfile)
+    case = tmp_path / "c.toml"
+    case.write_text(CASE.format(nx=8, nz=4, end=1.0, every=0.1))
+    code = main(["run", str(case), "-o", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and "No space left" in err[0]
+    _, _, times, _ = read_series(tmp_path / "o" / "long.xdmf")
+    assert len(times) == 3  # the three steps whose copies succeeded (t = 0, 0.1, 0.2)
+    info = json.loads((tmp_path / "o" / "long.json").read_text())
+    assert info["status"] == "failed" and "No space left" in info["message"]
+    assert info["stopped_at"] == pytest.approx(0.2)
