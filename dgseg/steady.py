@@ -149,24 +149,29 @@ def psi_discretisation(
 
 
 def march_limiter(case: Case, march: PsiMarch1D):
-    """The stage limiter of ``solver.limiter`` on the psi mesh.
+    """The stage limiter of ``solver.limiter`` on the psi mesh, followed by the bounds limiter.
 
-    The TVB threshold ``M h**2`` takes the smallest element (the stricter choice on a
-    non-uniform mesh; irrelevant for the default M = 0, the TVD minmod limiter).
+    The length scale of the TVB threshold ``M h**2`` and of the smooth limiter's
+    ``eps**2 = (K h)**3`` is ``h = 1 / n`` (n psi elements): the z row height of the case's mesh
+    on the mapped mesh, where neighbouring means differ as much as in the 2-D solver's z
+    direction, and the element length on the uniform one.
     """
     t = march.tables
     kind = case.solver.limiter
+    h = 1.0 / march.n
     if kind == "none":
         return lambda U: 0
     if kind == "bounds":
         return lambda U: bounds_limiter(U, t)
-    h = float(march.h.min())
-    M = case.solver.tvb_M
+    if kind == "tvb":
+        M = case.solver.tvb_M
+        return lambda U: tvb_limiter_1d(U, t, h, M) + bounds_limiter(U, t)
+    if kind == "venkat":
+        from .dg.smooth_limiter import venkat_limiter_1d
 
-    def limit(U: Array) -> int:
-        return tvb_limiter_1d(U, t, h, M) + bounds_limiter(U, t)
-
-    return limit
+        K = case.solver.venkat_K
+        return lambda U: venkat_limiter_1d(U, t, h, K) + bounds_limiter(U, t)
+    raise CaseError("solver.limiter", kind, "not available in steady mode")
 
 
 def _admissible(march: PsiMarch1D, limiter: str):

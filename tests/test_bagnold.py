@@ -185,9 +185,9 @@ def _l1_difference(a, b, n=12):
 
 def test_time_dependent_bagnold_steady_state_matches_march():
     """Figure 2(e) parameters on 40 x 15 (length 4).  The transient run (steady_tol 1e-7,
-    reached at t ~ 17) and the mapped x-march: measured L1 difference 0.0020 over the area 4
-    (0.0048 on 20 x 8, so it falls with h); bound 0.005.  The transient balance of species 1
-    closes to round-off and both stay in [0, 1]."""
+    reached at t ~ 17) and the mapped x-march: measured L1 difference 0.0018 over the area 4
+    (TVD minmod: 0.0020, and 0.0048 on 20 x 8, so it falls with h); bound 0.005.  The
+    transient balance of species 1 closes to round-off and both stay in [0, 1]."""
     case = bagnold_case(mesh__nx=40, mesh__nz=15)
     t = dgseg.run(case, write=False, quiet=True)
     assert t.summary["steady"], t.summary["steady_rate"]

@@ -60,11 +60,12 @@ def test_steady_mode_converges_to_exact(inflow, alpha, k):
 
     Both psi meshes: uniform for alpha = 0 (the mapped one is hz**2 wide at the base there, so
     it takes nz times more x-steps), mapped (the default) for alpha = 0.5.  Measured (p = 1,
-    TVD minmod): finest errors 0.006-0.023, pairwise orders 0.63-1.7.  Shocks are smeared over a
-    fixed number of elements, so the L1 error is O(h) asymptotically (order 1) and approaches
-    it from below on coarse meshes; a psi-form with a wrong flux (e.g. divided by u) or a wrong
-    map would not converge at all (order ~ 0, errors O(0.1)).  Bounds: every pairwise order
-    > 0.5, overall order > 0.65, finest error < 0.03.
+    default smooth limiter; TVD minmod within 15 %): finest errors 0.007-0.027, pairwise orders
+    0.62-1.7, overall (nz 10 -> 40) 0.67-1.4.  Shocks are smeared over a fixed number of
+    elements, so the L1 error is O(h) asymptotically (order 1) and approaches it from below on
+    coarse meshes; a psi-form with a wrong flux (e.g. divided by u) or a wrong map would not
+    converge at all (order ~ 0, errors O(0.1)).  Bounds: every pairwise order > 0.5, overall
+    order > 0.6, finest error < 0.035.
     """
     errs = []
     for nz in (10, 20, 40):
@@ -79,8 +80,8 @@ def test_steady_mode_converges_to_exact(inflow, alpha, k):
     print(inflow, alpha, k, errs, orders)
     assert np.all(np.diff(errs) < 0), errs
     assert orders.min() > 0.5, orders
-    assert overall > 0.65, overall
-    assert errs[-1] < 0.03, errs
+    assert overall > 0.6, overall
+    assert errs[-1] < 0.035, errs
 
 
 def test_mapped_psi_mesh_agrees_with_exact():
@@ -150,10 +151,10 @@ def test_run_dispatches_steady_mode():
 
 def test_steady_mode_matches_time_dependent_linear_shear():
     """alpha = 0.5, 28 x 20, mapped psi mesh (the 2-D mesh's z resolution): L1 difference of
-    the two routes' steady states against their errors.  Measured: difference 0.0026, errors
-    0.0194 (time-dependent) and 0.0182 (march): the two smear the same shocks over about the
-    same width, so they differ far less than either differs from the exact solution.  Bound:
-    30 % of the smaller error (measured 14 %)."""
+    the two routes' steady states against their errors.  Measured: difference 0.0036, errors
+    0.0232 (time-dependent) and 0.0215 (march) (TVD minmod: 0.0026, 0.0194, 0.0182): the two
+    smear the same shocks over about the same width, so they differ far less than either
+    differs from the exact solution.  Bound: 30 % of the smaller error (measured 17 %)."""
     case = section_case(flow__alpha=0.5, mesh__nx=28, mesh__nz=20)
     t = dgseg.run(case, write=False, quiet=True)
     assert t.summary["steady"], t.summary["steady_rate"]
@@ -179,3 +180,21 @@ def test_shipped_cases_validate(name):
     case = dgseg.Case.from_toml(Path(__file__).parents[1] / "cases" / f"{name}.toml")
     assert (case.mesh.nx, case.mesh.nz, case.mesh.length) == (160, 60, 4.0)
     assert case.time.mode == ("steady" if name.endswith("steady") else "transient")
+
+
+def test_figure2_panels_from_outputs(tmp_path):
+    """PNGs of a transient run (one transient and the steady panel) and of a steady-mode run,
+    at figsize * dpi pixels, with the exact shock lines on the steady panel (constant S)."""
+    import matplotlib.image
+
+    from dgseg.steady_figures import figure2_panels
+
+    case = section_case(mesh__nx=14, mesh__nz=10, time__end=2.0, output__every=0.5)
+    dgseg.run(case, tmp_path / "t", quiet=True)
+    paths = figure2_panels(case, tmp_path / "t", [0.5], labels=["(a)", "(b)"])
+    assert [p.name for p in paths] == ["section-t0.5.png", "section-steady.png"]
+    steady = case.replace({"time.mode": "steady"})
+    run_steady(steady, tmp_path / "s", quiet=True)
+    (p,) = figure2_panels(steady, tmp_path / "s")
+    for path in [*paths, p]:
+        assert matplotlib.image.imread(path).shape[:2] == (300, 800)
