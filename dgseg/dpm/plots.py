@@ -114,7 +114,7 @@ def figure4(
     ax.set_ylim(edges(s_vals)[0], edges(s_vals)[-1])
     ax.set_xlabel(r"density ratio $r = \rho_2/\rho_1$")
     ax.set_ylabel(r"size ratio $s = d_2/d_1$")
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=4)
     if title:
         ax.set_title(title, fontsize=9)
     fig.savefig(path, dpi=130)
