@@ -42,7 +42,7 @@ import numpy as np
 from . import __version__
 from .case import Case
 from .dg.limiters import bounds_limiter, tvb_limiter_1d
-from .dg.marching import PsiMarch1D, mapped_faces, uniform_faces
+from .dg.marching import PsiMarch1D, graded_faces, mapped_faces, uniform_faces
 from .dg.semidiscretisation import Section2D
 from .dg.tables import _quad_element, eval_basis, gauss, tables_1d
 from .dg.timestepping import Callback, State, integrate
@@ -61,7 +61,8 @@ from .solve import (
 
 Array = np.ndarray
 
-PSI_MESHES = ("mapped", "uniform")
+PSI_MESHES = ("graded", "mapped", "uniform")
+GRADED_FLOOR = 8  # graded mesh: no element shorter than 1 / (GRADED_FLOOR * n) in psi
 
 
 @dataclass
@@ -120,25 +121,34 @@ class _Progress(Callback):
 
 
 def psi_discretisation(
-    case: Case, semi: Section2D, psi_mesh: str = "mapped", refine: int = 1
+    case: Case, semi: Section2D, psi_mesh: str = "graded", refine: int = 1
 ) -> PsiMarch1D:
     """The 1-D DG discretisation on psi for a scene-xz case (same flux, S, degree).
 
-    ``psi_mesh = "mapped"`` (default): the faces are psi of the z faces of the case's mesh, each
-    z row cut into ``refine`` equal parts: the z resolution of the time-dependent solver
-    everywhere, so the two routes agree closely (``docs/steady.md``: L1 difference 0.002 on
-    figure 2(e) at 40 x 15).  For alpha = 0 the base element is only ``(hz/refine)**2`` wide in
-    psi, and that sets the x-step.  ``"uniform"``: ``refine * nz`` equal elements in psi, up to
-    60x fewer x-steps for alpha = 0 and the same L1 error for constant S, but coarse in z near
-    the base (``z ~ sqrt(psi)``), which the slow segregation of figure 2(e-h) exposes.
+    ``n = refine * nz`` elements at most.  ``psi_mesh``:
+
+    * ``"mapped"``: the faces are psi of the z faces of the case's mesh (each row cut into
+      ``refine``): the z resolution of the time-dependent solver everywhere.  Where u -> 0 at
+      the base the elements shrink like ``hz**2`` in psi, and they set the x-step (72 000 steps
+      for figure 2(a) on 160 x 60).
+    * ``"graded"`` (default): the mapped faces, with rows merged from the base up until no
+      element is shorter than ``1 / (8 n)``: as accurate as mapped (figure 2(e), 80 x 30: L1
+      error 0.0128 against a fine reference vs 0.0131 mapped) with at most 8x the x-steps of
+      the uniform mesh.
+    * ``"uniform"``: n equal elements in psi, the fewest x-steps; for constant S as accurate as
+      the others, but coarse in z near the base (``z ~ sqrt(psi)``), which the slow Bagnold
+      segregation exposes (error 0.032 in the same test).
     """
     if psi_mesh not in PSI_MESHES:
         raise ValueError(f"psi_mesh must be one of {PSI_MESHES}, got {psi_mesh!r}")
     if refine < 1:
         raise ValueError(f"refine must be a positive integer, got {refine}")
     n = semi.nz * refine
+    z_faces = np.linspace(0.0, 1.0, n + 1)
     if psi_mesh == "mapped":
-        faces = mapped_faces(np.linspace(0.0, 1.0, n + 1), semi.velocity.psi)
+        faces = mapped_faces(z_faces, semi.velocity.psi)
+    elif psi_mesh == "graded":
+        faces = graded_faces(z_faces, semi.velocity.psi, 1.0 / (GRADED_FLOOR * n))
     else:
         faces = uniform_faces(n)
     tables = tables_1d(semi.tables.p)
@@ -193,7 +203,7 @@ def march_x(
     semi: Section2D,
     stations: Array,
     *,
-    psi_mesh: str = "mapped",
+    psi_mesh: str = "graded",
     refine: int = 1,
     quiet: bool = True,
 ) -> March:
@@ -291,7 +301,7 @@ def run_steady(
     force: bool = False,
     quiet: bool = False,
     write: bool = True,
-    psi_mesh: str = "mapped",
+    psi_mesh: str = "graded",
     refine: int = 1,
     nqx: int | None = None,
     nqz: int = 16,

@@ -184,20 +184,34 @@ def _l1_difference(a, b, n=12):
 
 
 def test_time_dependent_bagnold_steady_state_matches_march():
-    """Figure 2(e) parameters on 40 x 15 (length 4).  The transient run (steady_tol 1e-7,
-    reached at t ~ 17) and the mapped x-march: measured L1 difference 0.0018 over the area 4
-    (TVD minmod: 0.0020, and 0.0048 on 20 x 8, so it falls with h); bound 0.005.  The
-    transient balance of species 1 closes to round-off and both stay in [0, 1]."""
+    """Figure 2(e) parameters on 40 x 15 (length 4), no exact solution.
+
+    The transient run (steady_tol 1e-7, reached at t ~ 17) and the x-march on its default
+    (graded) psi mesh: measured L1 difference 0.006 over the area 4 (mapped mesh: 0.0018; on
+    80 x 30 0.0012 and 0.0010, so it falls with h); bound 0.01.  Accuracy against a reference
+    march (uniform psi mesh refined 64x: a second reference, graded refined 16x, differs from
+    it by 0.00075): transient 0.0222, mapped 0.0222, graded 0.0237, uniform 0.0615 (coarse in
+    z near the base, where the lower shock stays).  Bounds: transient, mapped and graded
+    within 20 % of each other, uniform worse than 2x.  The transient balance of species 1
+    closes to round-off and all stay in [0, 1]."""
     case = bagnold_case(mesh__nx=40, mesh__nz=15)
     t = dgseg.run(case, write=False, quiet=True)
     assert t.summary["steady"], t.summary["steady_rate"]
     assert t.summary["mass_balance"] < 1e-12
-    s = run_steady(case, write=False, quiet=True)
-    for r in (t, s):
+    ref = run_steady(case, write=False, quiet=True, psi_mesh="uniform", refine=64, nqz=32)
+    errs = {"transient": _l1_difference(t, ref)}
+    res = {}
+    for mesh in ("graded", "mapped", "uniform"):
+        res[mesh] = run_steady(case, write=False, quiet=True, psi_mesh=mesh)
+        errs[mesh] = _l1_difference(res[mesh], ref)
+    for r in (t, *res.values()):
         assert r.summary["phi_min"] >= -1e-14 and r.summary["phi_max"] <= 1 + 1e-14
-    diff = _l1_difference(t, s)
-    print("L1 difference", diff)
-    assert diff < 0.005, diff
+    diff = _l1_difference(t, res["graded"])
+    print("L1 difference", diff, "errors", errs)
+    assert diff < 0.01, diff
+    good = [errs[k] for k in ("transient", "graded", "mapped")]
+    assert max(good) < 1.2 * min(good), errs
+    assert errs["uniform"] > 2.0 * errs["graded"], errs
 
 
 # --------------------------------------------------------------------------------------------

@@ -58,20 +58,19 @@ def l1_error(case, res, n=12):
 def test_steady_mode_converges_to_exact(inflow, alpha, k):
     """L1 error on nz = 10, 20, 40 (hx = 0.1, 0.05, 0.025).
 
-    Both psi meshes: uniform for alpha = 0 (the mapped one is hz**2 wide at the base there, so
-    it takes nz times more x-steps), mapped (the default) for alpha = 0.5.  Measured (p = 1,
-    default smooth limiter; TVD minmod within 15 %): finest errors 0.007-0.027, pairwise orders
-    0.62-1.7, overall (nz 10 -> 40) 0.67-1.4.  Shocks are smeared over a fixed number of
+    Default (graded) psi mesh: for alpha = 0.5 the mapped one, for alpha = 0 the mapped one
+    with the base rows merged up to 1 / (8 nz) in psi.  Measured (p = 1,
+    default smooth limiter; TVD minmod within 15 %): finest errors 0.007-0.034, pairwise orders
+    0.62-1.8, overall (nz 10 -> 40) 0.67-1.3.  Shocks are smeared over a fixed number of
     elements, so the L1 error is O(h) asymptotically (order 1) and approaches it from below on
     coarse meshes; a psi-form with a wrong flux (e.g. divided by u) or a wrong map would not
     converge at all (order ~ 0, errors O(0.1)).  Bounds: every pairwise order > 0.5, overall
-    order > 0.6, finest error < 0.035.
+    order > 0.6, finest error < 0.045.
     """
     errs = []
     for nz in (10, 20, 40):
         case = make_case(inflow, alpha, k, nz)
-        mesh = "uniform" if alpha == 0.0 else "mapped"
-        res = run_steady(case, write=False, quiet=True, psi_mesh=mesh)
+        res = run_steady(case, write=False, quiet=True)  # graded psi mesh
         assert res.summary["mass_balance"] < 1e-12
         assert res.summary["phi_min"] >= -1e-14 and res.summary["phi_max"] <= 1 + 1e-14
         errs.append(l1_error(case, res))
@@ -81,19 +80,25 @@ def test_steady_mode_converges_to_exact(inflow, alpha, k):
     assert np.all(np.diff(errs) < 0), errs
     assert orders.min() > 0.5, orders
     assert overall > 0.6, overall
-    assert errs[-1] < 0.035, errs
+    assert errs[-1] < 0.045, errs
 
 
-def test_mapped_psi_mesh_agrees_with_exact():
-    """The mapped mesh (psi faces = psi of the z faces) gives the same accuracy as the uniform
-    one (measured 0.0080 and 0.0081 on 56 x 40 for alpha = 0, k = 2): within 10 % here."""
-    case = make_case("homogeneous", 0.5, 2, 20)
-    e_map = l1_error(case, run_steady(case, write=False, quiet=True, psi_mesh="mapped"))
-    e_uni = l1_error(case, run_steady(case, write=False, quiet=True, psi_mesh="uniform"))
-    assert abs(e_map - e_uni) < 0.1 * e_uni, (e_map, e_uni)
+def test_psi_meshes_agree_with_exact():
+    """alpha = 0, k = 2, 20 rows: uniform, graded and mapped psi meshes are all within 40 % of
+    each other against the exact solution (measured 0.0225, 0.0273, 0.0279; on 40 rows 0.0088,
+    0.0104, 0.0106), and the graded mesh needs far fewer x-steps than the mapped one (728 vs
+    2829; 1737 vs 11312 on 40 rows: the mapped base element is hz**2 wide)."""
+    case = make_case("homogeneous", 0.0, 2, 20)
+    errs, steps = {}, {}
+    for mesh in ("uniform", "graded", "mapped"):
+        res = run_steady(case, write=False, quiet=True, psi_mesh=mesh)
+        errs[mesh], steps[mesh] = l1_error(case, res), res.summary["steps"]
+    print(errs, steps)
+    assert max(errs.values()) < 1.4 * min(errs.values()), errs
+    assert steps["uniform"] < steps["graded"] < steps["mapped"] / 3, steps
 
 
-@pytest.mark.parametrize("psi_mesh", ["uniform", "mapped"])
+@pytest.mark.parametrize("psi_mesh", ["uniform", "graded", "mapped"])
 def test_species_flux_conserved_along_x(psi_mesh):
     """``int_0^1 phi dpsi`` is the same at every station (walls at psi = 0, 1): round-off."""
     case = make_case("normally-graded", 0.0, 2, 10)

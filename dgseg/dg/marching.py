@@ -138,3 +138,21 @@ def mapped_faces(z_faces: Array, psi_of_z: Callable[[Array], Array]) -> Array:
 def uniform_faces(n: int) -> Array:
     """``n`` equal elements in psi."""
     return np.linspace(0.0, 1.0, n + 1)
+
+
+def graded_faces(z_faces: Array, psi_of_z: Callable[[Array], Array], floor: float) -> Array:
+    """The mapped faces, merged from the base up so that no element is shorter than ``floor``.
+
+    Where ``u -> 0`` at the base the mapped elements shrink like ``hz**2``; they alone would
+    set the x-step.  Merging whole rows there keeps the z resolution of the 2-D mesh everywhere
+    else (``docs/steady.md`` measures the trade-off).
+    """
+    f = mapped_faces(z_faces, psi_of_z)
+    kept = [0.0]
+    for p in f[1:-1]:
+        if p - kept[-1] >= floor:
+            kept.append(float(p))
+    if len(kept) > 1 and 1.0 - kept[-1] < floor:
+        kept.pop()  # the top element would be short (only if every row is): merge it down
+    kept.append(1.0)
+    return np.asarray(kept)
