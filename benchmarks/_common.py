@@ -38,34 +38,55 @@ def set_threads(n: int) -> int:
     return kernels.threads()
 
 
-def median_time(
-    f: Callable[[], object],
+def median_times(
+    f: Callable[..., object],
     setup: Callable[[], object] | None = None,
     min_repeats: int | None = None,
     max_repeats: int = 50,
     budget: float = 0.3,
-) -> float:
-    """Median wall seconds of ``f(setup())`` (or ``f()``) over repeats fitting in ``budget``.
+) -> tuple[float, float]:
+    """Median wall and CPU seconds of ``f(setup())`` (or ``f()``) over repeats in ``budget``.
 
     Medians, not means: the machine is shared and a slow outlier says nothing about the code.
+    The CPU time (``time.process_time``, this process) is what a single-threaded call costs when
+    other jobs take turns on the cores; the wall time is what the definition of PID asks for.
     ``min_repeats`` defaults to ``MIN_REPEATS`` (quick modes set it to 1).
     """
     if min_repeats is None:
         min_repeats = MIN_REPEATS
-    times: list[float] = []
+    walls: list[float] = []
+    cpus: list[float] = []
     spent = 0.0
-    while len(times) < max_repeats and (len(times) < min_repeats or spent < budget):
+    while len(walls) < max_repeats and (len(walls) < min_repeats or spent < budget):
         arg = setup() if setup is not None else None
+        c0 = time.process_time()
         t0 = time.perf_counter()
         f(arg) if setup is not None else f()
         dt = time.perf_counter() - t0
-        times.append(dt)
+        cpus.append(time.process_time() - c0)
+        walls.append(dt)
         spent += dt
-    return statistics.median(times)
+    return statistics.median(walls), statistics.median(cpus)
+
+
+def median_time(f, setup=None, min_repeats=None, max_repeats=50, budget=0.3) -> float:
+    """Median wall seconds (see :func:`median_times`)."""
+    return median_times(f, setup, min_repeats, max_repeats, budget)[0]
 
 
 def peak_rss_mb() -> float:
-    """Peak resident set size of this process in MB (Linux reports ru_maxrss in kB)."""
+    """Peak resident set size of this process in MB.
+
+    ``VmHWM`` of /proc/self/status where it exists: unlike ``ru_maxrss`` (which Linux keeps
+    across ``execve``, so a child started by a big parent reports the parent's peak) it belongs
+    to this process image only.
+    """
+    try:
+        for line in pathlib.Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 

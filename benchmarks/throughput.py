@@ -120,22 +120,28 @@ def measure(scene, p, ndofs_target, backend, threads, budget) -> dict:
         "backend": backend,
         "threads": threads,
     }
-    row["t_rhs"] = C.median_time(lambda: semi.rhs(U), budget=budget)
+
+    def timed(part, f, setup=None):
+        row[f"t_{part}"], row[f"cpu_{part}"] = C.median_times(f, setup, budget=budget)
+
+    timed("rhs", lambda: semi.rhs(U))
     if fast:
         out = np.empty(semi.shape)
-        row["t_volume"] = C.median_time(lambda: semi.rhs_volume(U, out), budget=budget)
-        row["t_faces"] = C.median_time(lambda: semi.rhs_faces(out), budget=budget)
-    row["t_limiter"] = C.median_time(limit, setup=Ue.copy, budget=budget)
+        timed("volume", lambda: semi.rhs_volume(U, out))
+        timed("faces", lambda: semi.rhs_faces(out))
+    timed("limiter", limit, Ue.copy)
     row["cells_limited"] = int(limit(Ue.copy()))
-    row["t_stage"] = C.median_time(lambda: _stage(U, Ue, L, 0.75, 0.25, dt, fast), budget=budget)
-    row["t_step"] = C.median_time(
-        lambda: ssp_step(U, dt, semi.rhs, limit, "ssprk3", backend), budget=budget
-    )
+    row["cells"] = int(np.prod(semi.shape[:-1]))
+    timed("stage", lambda: _stage(U, Ue, L, 0.75, 0.25, dt, fast))
+    timed("step", lambda: ssp_step(U, dt, semi.rhs, limit, "ssprk3", backend))
     row["pid"] = row["t_rhs"] / n
+    row["pid_cpu"] = row["cpu_rhs"] / n
     row["pid_step"] = row["t_step"] / (3 * n)
+    row["pid_step_cpu"] = row["cpu_step"] / (3 * n)
     for part in ("volume", "faces", "limiter", "stage"):
         if f"t_{part}" in row:
             row[f"pid_{part}"] = row[f"t_{part}"] / n
+            row[f"pid_{part}_cpu"] = row[f"cpu_{part}"] / n
     return row
 
 
@@ -161,6 +167,30 @@ def rss_probe(scene: str, p: int, ndofs: float) -> dict:
         "rss_after_imports_mb": base,
         "peak_rss_mb": C.peak_rss_mb(),
     }
+
+
+def measure_rss() -> list[dict]:
+    """Peak RSS of three SSP-RK3 steps on the 1e6-DOF meshes, each in a fresh process."""
+    rss = []
+    for scene, p in (("xz", 3), ("xz", 1), ("z", 3)):
+        cmd = [sys.executable, __file__, "--rss-probe", scene, str(p), "1e6"]
+        res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        rss.append(json.loads(res.stdout.strip().splitlines()[-1]))
+    print()
+    print(
+        C.table(
+            rss,
+            [
+                ("scene", "scene", ""),
+                ("p", "p", ""),
+                ("ndofs", "DOFs", "{:d}"),
+                ("solution_mb", "U MB", "{:.1f}"),
+                ("rss_after_imports_mb", "RSS after imports MB", "{:.0f}"),
+                ("peak_rss_mb", "peak RSS MB", "{:.0f}"),
+            ],
+        )
+    )
+    return rss
 
 
 def warm_up() -> None:
@@ -221,10 +251,24 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="small meshes, a few seconds")
     ap.add_argument("--outdir", default=None, help="output directory (default benchmarks/results)")
     ap.add_argument("--rss-probe", nargs=3, metavar=("SCENE", "P", "NDOFS"), help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--rss-only",
+        action="store_true",
+        help="only (re)measure the peak RSS of the largest meshes into the existing JSON",
+    )
     args = ap.parse_args(argv)
     if args.rss_probe:
         scene, p, nd = args.rss_probe
         print(json.dumps(rss_probe(scene, int(p), float(nd))))
+        return 0
+
+    if args.rss_only:
+        path = C.RESULTS if args.outdir is None else __import__("pathlib").Path(args.outdir)
+        path = path / "throughput.json"
+        data = json.loads(path.read_text())
+        data["peak_rss"] = measure_rss()
+        path.write_text(json.dumps(data, indent=2) + "\n")
+        print(f"updated {path}")
         return 0
 
     sizes = [2e3] if args.quick else [1e3, 1e4, 1e5, 1e6]
@@ -251,11 +295,13 @@ def main(argv=None) -> int:
         ("backend", "backend", ""),
         ("threads", "thr", ""),
         ("pid", "PID rhs", "{:.2e}"),
+        ("pid_cpu", "(cpu)", "{:.2e}"),
         ("pid_volume", "volume", "{:.2e}"),
         ("pid_faces", "faces", "{:.2e}"),
         ("pid_limiter", "limiter", "{:.2e}"),
         ("pid_stage", "stage", "{:.2e}"),
         ("pid_step", "PID step", "{:.2e}"),
+        ("pid_step_cpu", "(cpu)", "{:.2e}"),
     ]
     print(C.table(rows, cols))
 
@@ -287,38 +333,26 @@ def main(argv=None) -> int:
                 "step_2_threads_vs_1": r["t_step"] / two[0]["t_step"] if two else None,
             }
         )
-    rss = []
-    if not args.quick:
-        for scene, p in (("xz", 3), ("xz", 1), ("z", 3)):
-            cmd = [sys.executable, __file__, "--rss-probe", scene, str(p), "1e6"]
-            res = subprocess.run(cmd, capture_output=True, text=True, check=True)
-            rss.append(json.loads(res.stdout.strip().splitlines()[-1]))
-        print()
-        print(
-            C.table(
-                rss,
-                [
-                    ("scene", "scene", ""),
-                    ("p", "p", ""),
-                    ("ndofs", "DOFs", "{:d}"),
-                    ("solution_mb", "U MB", "{:.1f}"),
-                    ("rss_after_imports_mb", "RSS imports MB", "{:.0f}"),
-                    ("peak_rss_mb", "peak RSS MB", "{:.0f}"),
-                ],
-            )
-        )
+    rss = [] if args.quick else measure_rss()
+    worst_cpu = max(judged, key=lambda r: r["pid_cpu"]) if judged else None
     summary = {
         "target_pid": TARGET_PID,
         "worst_pid_p1_3_ge_1e4_dofs": worst["pid"] if worst else None,
         "worst_at": {k: worst[k] for k in ("scene", "p", "ndofs")} if worst else None,
+        "worst_pid_cpu_p1_3_ge_1e4_dofs": worst_cpu["pid_cpu"] if worst_cpu else None,
         "meets_target": bool(worst is not None and worst["pid"] <= TARGET_PID),
+        "load_average_end": list(__import__("os").getloadavg()),
     }
     print()
-    verdict = "meets" if summary["meets_target"] else "misses"
-    print(
-        "headline (numba, 1 thread): worst PID at p = 1..3 and >= 1e4 DOFs = "
-        f"{summary['worst_pid_p1_3_ge_1e4_dofs']:.2e} s ({verdict} the 5e-8 s target)"
-    )
+    if worst is None:
+        print("headline: no mesh of >= 1e4 DOFs in this run (quick mode)")
+    else:
+        verdict = "meets" if summary["meets_target"] else "misses"
+        print(
+            "headline (numba, 1 thread): worst PID at p = 1..3 and >= 1e4 DOFs = "
+            f"{worst['pid']:.2e} s wall, {worst_cpu['pid_cpu']:.2e} s cpu "
+            f"({verdict} the 5e-8 s target)"
+        )
     data = {
         "benchmark": "throughput",
         "description": "PID = wall seconds per DOF per RHS; parts per DOF per call",

@@ -11,7 +11,7 @@ means below ``steady_tol = 1e-8``; the continuous TVB limiter converges to round
 * ``numpy``: the reference backend (``dgseg.dg.kernels.use_backend("numpy")``, BLAS on one
   thread) -- the solver as it was before the fast kernels;
 * ``numba``: the fused kernels on one thread (the default);
-* ``numba-2t``: the kernels on two threads (not in quick mode);
+* ``numba-Nt``: the kernels on N threads, with ``--threads N``;
 * ``steady-mode/*``: ``[time] mode = "steady"`` (x-marching, ``dgseg/steady.py``) when it exists.
 
 Reported: wall time of the run, RHS evaluations (x-steps' RHS for the steady mode), steps, the
@@ -57,9 +57,11 @@ def l1_error(case, res, n: int = 6) -> float:
 def run_one(case, label: str, backend: str, threads: int) -> dict:
     C.set_threads(threads)
     with kernels.use_backend(backend):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         res = dgseg.run(case, write=False, quiet=True)
         wall_total = time.perf_counter() - t0
+        cpu_total = time.process_time() - c0
     C.set_threads(1)
     s = res.summary
     return {
@@ -69,6 +71,7 @@ def run_one(case, label: str, backend: str, threads: int) -> dict:
         "threads": threads,
         "wall": s["wall_time"],
         "wall_with_setup": wall_total,
+        "cpu_with_setup": cpu_total,
         "rhs_evaluations": s["rhs_evaluations"],
         "steps": s["steps"],
         "final_time": s["final_time"],
@@ -109,6 +112,13 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="40 x 15, steady_tol 1e-5")
     ap.add_argument("--outdir", default=None, help="output directory (default benchmarks/results)")
     ap.add_argument("--steady-tol", type=float, default=None)
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="also run the kernels on this many threads (on the shared 2-core machine two "
+        "threads were 11x slower than one: a descheduled thread stalls every parallel region)",
+    )
     args = ap.parse_args(argv)
     base = dgseg.Case.from_toml(FIG2A)
     tol = args.steady_tol or (1e-5 if args.quick else 1e-8)
@@ -119,8 +129,8 @@ def main(argv=None) -> int:
     # warm-up: compile (or load from numba's cache) the kernels
     dgseg.run(case.replace({"mesh.nx": 4, "mesh.nz": 2, "time.end": 0.05}), write=False, quiet=True)
     configs = [("numpy", "numpy", 1), ("numba", "numba", 1)]
-    if not args.quick:
-        configs.append(("numba-2t", "numba", 2))
+    if args.threads > 1:
+        configs.append((f"numba-{args.threads}t", "numba", args.threads))
     rows = []
     for label, backend, threads in configs:
         rows.append(run_one(case, label, backend, threads))
@@ -132,18 +142,23 @@ def main(argv=None) -> int:
         for backend in ("numpy", "numba"):
             rows.append(run_one(sc, f"steady-mode/{backend}", backend, 1))
             print(f"steady-mode/{backend}: {rows[-1]['wall']:.2f} s", flush=True)
-    ref = rows[0]["wall"]
+    ref, ref_cpu = rows[0]["wall"], rows[0]["cpu_with_setup"]
     for r in rows:
         r["speedup_vs_numpy"] = ref / r["wall"] if r["wall"] > 0 else None
+        r["cpu_speedup_vs_numpy"] = (
+            ref_cpu / r["cpu_with_setup"] if r["cpu_with_setup"] > 0 else None
+        )
     cols = [
         ("label", "configuration", ""),
         ("wall", "wall s", "{:.3f}"),
+        ("cpu_with_setup", "cpu s", "{:.3f}"),
         ("rhs_evaluations", "RHS", "{:d}"),
         ("steps", "steps", "{:d}"),
         ("final_time", "t end", "{:.3f}"),
         ("wall_per_rhs", "s / RHS", "{:.2e}"),
         ("l1_error", "L1 error", "{:.3e}"),
         ("speedup_vs_numpy", "speed-up", "{:.1f}"),
+        ("cpu_speedup_vs_numpy", "(cpu)", "{:.1f}"),
     ]
     print(C.table(rows, cols))
     mesh = f"{case.mesh.nx} x {case.mesh.nz}"
@@ -156,6 +171,7 @@ def main(argv=None) -> int:
         "steady_tol": tol,
         "steady_mode_available": has_steady,
         "rows": rows,
+        "load_average_end": list(__import__("os").getloadavg()),
     }
     path = C.write_json("time_to_answer", data, args.outdir, args.quick)
     plot(

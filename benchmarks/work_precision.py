@@ -8,16 +8,19 @@ Problems (exact solutions from ``dgseg.exact`` are the oracle):
 * ``smooth``: the column from a smooth normally graded profile (``tests/test_dg_smooth.py``):
   ``phi(0, z) = sigma((z - 0.3) / 0.4)``, k = 2, S = 1, t = 0.15, bounds limiter; exact solution by
   characteristics.  CFL 0.9 (0.3 for p = 3, so the RK3 time error stays below the space error).
-* ``shocks``: the column from a uniform ``phi0 = 0.37`` (k = 2, S = 1): two shocks meet at
+* ``shocks``: the column from a uniform ``phi0 = 0.3 + 0.05 sqrt(2)`` (k = 2, S = 1; irrational
+  so that z = phi0 is never an element face): two shocks meet at
   ``t_s = (phi0 + (1 - phi0) k) / S`` and leave a stationary shock at z = phi0; compared at
   ``t = 1.25 t_s`` with ``dgseg.exact.column_solution``.  TVB limiter (M = 0), CFL 0.9.
 * ``xz``: figure 2(a) (``cases/fig2a-homogeneous-simple-shear.toml``, length 4) run from the fill
   to its steady state (``steady_tol = 1e-8``), compared with ``HomogeneousInflow`` through
   ``field_xz`` and ``LinearShear``.  Meshes (16 x 6) 2^k, the aspect of 160 x 60.
 
-Wall time is the time loop (``state.wall``), fast kernels on one thread, after a warm-up that
-compiles them.  L1 errors use 16 Gauss points per element (column) and 6 x 6 midpoints per
-element (x-z: the exact field is discontinuous).  Reported: observed orders between successive
+Cost is the CPU time of the run (one thread, so on an idle core it is the wall time; on the
+shared benchmark machine the wall time is inflated by other jobs, and is recorded too as
+``wall``, the time loop's ``state.wall``), fast kernels, after a warm-up that compiles them.
+L1 errors use 16 Gauss points per element (column) and 6 x 6 midpoints per element (x-z: the
+exact field is discontinuous).  Reported: observed orders between successive
 meshes and, for errors 1e-2, 1e-3, 1e-4, the cheapest measured run reaching them.  Writes
 benchmarks/results/work_precision{,_quick}.{json,png}.
 """
@@ -26,7 +29,10 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import math
+import pathlib
+import time
 
 import _common as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
@@ -105,11 +111,14 @@ def run_smooth(p: int, nz: int) -> dict:
     case = column_case(nz, p, limiter="bounds", cfl=cfl)
     semi = build_semidiscretisation(case)
     U0 = project_initial(semi, phi_smooth0)
+    c0 = time.process_time()
     st = integrate(
         U0, 0.0, T_SM, cfl * semi.stable_dt(), semi.rhs, make_limiter(case, semi), "ssprk3"
     )
+    cpu = time.process_time() - c0
     return {
         "wall": st.wall,
+        "cpu": cpu,
         "rhs": st.rhs_evaluations,
         "error": l1_column(semi, st.U, smooth_exact),
         "ndofs": semi.ndofs,
@@ -119,7 +128,9 @@ def run_smooth(p: int, nz: int) -> dict:
 
 
 # ---------------------------------------------------------------------------- shock problem
-PHI0_SH, K_SH, S_SH = 0.37, 2.0, 1.0
+# phi0 irrational: the final interface z = phi0 never falls on an element face (on a face the
+# stationary shock is captured exactly and the error drops to round-off, which says nothing)
+PHI0_SH, K_SH, S_SH = 0.3 + 0.05 * math.sqrt(2.0), 2.0, 1.0
 T_SH = 1.25 * (PHI0_SH + (1 - PHI0_SH) * K_SH) / S_SH
 
 
@@ -130,11 +141,14 @@ def run_shocks(p: int, nz: int) -> dict:
     d["initial"]["phi"] = PHI0_SH
     d["time"] = {"end": T_SH}
     d["output"] = {"every": T_SH}
+    c0 = time.process_time()
     res = dgseg.run(dgseg.Case.from_dict(d), write=False, quiet=True)
+    cpu = time.process_time() - c0
     flux = SegregationFlux(K_SH)
     err = l1_column(res.semi, res.U, lambda z: column_solution(T_SH, z, S_SH, flux, PHI0_SH))
     return {
         "wall": res.summary["wall_time"],
+        "cpu": cpu,
         "rhs": res.summary["rhs_evaluations"],
         "error": err,
         "ndofs": res.semi.ndofs,
@@ -155,7 +169,9 @@ def run_xz(p: int, nx: int, nz: int, tol: float = 1e-8) -> dict:
             "output.every": 60.0,
         }
     )
+    c0 = time.process_time()
     res = dgseg.run(case, write=False, quiet=True)
+    cpu = time.process_time() - c0
     semi = res.semi
     sol = HomogeneousInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
     n = 6
@@ -170,6 +186,7 @@ def run_xz(p: int, nx: int, nz: int, tol: float = 1e-8) -> dict:
     err *= semi.length / (x.size * n * semi.nz)
     return {
         "wall": res.summary["wall_time"],
+        "cpu": cpu,
         "rhs": res.summary["rhs_evaluations"],
         "error": err,
         "ndofs": semi.ndofs,
@@ -214,13 +231,46 @@ def observed_orders(runs: list[dict]) -> list[float | None]:
     return out
 
 
+def fitted_order(runs: list[dict]) -> float | None:
+    """Least-squares slope of log(error) against log(h) over the whole sequence.
+
+    More telling than successive ratios when the error fluctuates with the mesh, as for the
+    stationary shock, whose sub-cell position ``frac(nz phi0)`` changes from mesh to mesh.
+    """
+    pts = [(math.log(r["h"]), math.log(r["error"])) for r in runs if r["error"] > 0]
+    if len(pts) < 2:
+        return None
+    x, y = np.array(pts).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
 def cheapest(runs: list[dict], target: float) -> dict | None:
     ok = [r for r in runs if r["error"] <= target]
     if not ok:
         return None
-    r = min(ok, key=lambda r: r["wall"])
-    keys = ("p", "nz", "nx", "ndofs", "wall", "error", "rhs")
+    r = min(ok, key=lambda r: r["cpu"])
+    keys = ("p", "nz", "nx", "ndofs", "cpu", "wall", "error", "rhs")
     return {k: r[k] for k in keys if k in r}
+
+
+def extrapolated(runs_by_p: dict, target: float, dim: int) -> dict | None:
+    """Cheapest p by extrapolation from its finest run, for a target no run reached.
+
+    ``error ~ h^r`` with r the least-squares order of the sequence (:func:`fitted_order`),
+    cost ``~ h^-(dim + 1)`` (elements times steps).  An estimate, flagged as such in the output;
+    None where no order is positive.
+    """
+    best = None
+    for p, runs in runs_by_p.items():
+        r = fitted_order(runs)
+        b = runs[-1]
+        if r is None or r <= 0.1 or not b["error"] > target:
+            continue
+        h = b["h"] * (target / b["error"]) ** (1.0 / r)
+        cpu = b["cpu"] * (b["h"] / h) ** (dim + 1)
+        if best is None or cpu < best["cpu_estimate"]:
+            best = {"p": p, "h": h, "nz": math.ceil(1.0 / h), "cpu_estimate": cpu, "order": r}
+    return best
 
 
 def warm_up() -> None:
@@ -240,7 +290,7 @@ def plot(results: dict, path, quick: bool) -> None:
         for t in TARGETS:
             ax.axhline(t, color="k", lw=0.6, ls=":")
         ax.set_title(name)
-        ax.set_xlabel("wall time of the time loop [s]")
+        ax.set_xlabel("CPU time of the run, one thread [s]")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     axes[0].set_ylabel("L1 error")
@@ -250,11 +300,62 @@ def plot(results: dict, path, quick: bool) -> None:
     plt.close(fig)
 
 
+def summarise(name: str, runs_by_p: dict) -> dict:
+    """Observed orders, the cheapest run per target and extrapolations where none reached it."""
+    allruns = [r for rs in runs_by_p.values() for r in rs]
+    cheap = {f"{t:.0e}": cheapest(allruns, t) for t in TARGETS}
+    dim = 2 if name == "xz" else 1
+    return {
+        "runs": runs_by_p,
+        "observed_orders": {p: observed_orders(r) for p, r in runs_by_p.items()},
+        "fitted_orders": {p: fitted_order(r) for p, r in runs_by_p.items()},
+        "cheapest": cheap,
+        "extrapolated": {
+            k: extrapolated(runs_by_p, float(k), dim) for k, c in cheap.items() if c is None
+        },
+    }
+
+
+def report(results: dict) -> None:
+    for name, res in results.items():
+        print(f"== {name}: observed orders (successive meshes)")
+        for p, o in res["observed_orders"].items():
+            fit = res["fitted_orders"][p]
+            print(
+                f"   p={p}: "
+                + ", ".join("-" if v is None else f"{v:.2f}" for v in o)
+                + ("" if fit is None else f"   (least-squares fit {fit:.2f})")
+            )
+        rows = []
+        for t, c in res["cheapest"].items():
+            row = {"target": t}
+            if c is None:
+                e = res["extrapolated"].get(t)
+                row["answer"] = "not reached" + (
+                    f" (extrapolated: p={e['p']}, nz~{e['nz']}, ~{e['cpu_estimate']:.3g} s cpu)"
+                    if e
+                    else ""
+                )
+            else:
+                mesh = f"{c['nx']}x{c['nz']}" if "nx" in c else f"nz={c['nz']}"
+                row["answer"] = f"p={c['p']} {mesh} ({c['cpu']:.3g} s cpu, L1 {c['error']:.2e})"
+            rows.append(row)
+        print(C.table(rows, [("target", "L1 target", ""), ("answer", "cheapest (p, h)", "")]))
+
+
+PROBLEMS = ("smooth", "shocks", "xz")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="two coarse meshes per order")
     ap.add_argument("--outdir", default=None, help="output directory (default benchmarks/results)")
-    ap.add_argument("--only", choices=["smooth", "shocks", "xz"], action="append")
+    ap.add_argument(
+        "--only",
+        choices=PROBLEMS,
+        action="append",
+        help="run only these problems; the others are taken from the existing JSON",
+    )
     args = ap.parse_args(argv)
     C.set_threads(1)
     warm_up()
@@ -264,44 +365,35 @@ def main(argv=None) -> int:
         "shocks": lambda p, m: run_shocks(p, m),
         "xz": lambda p, m: run_xz(p, *m),
     }
-    results = {}
-    for name in args.only or ["smooth", "shocks", "xz"]:
+    runs: dict[str, dict] = {}
+    for name in args.only or PROBLEMS:
         runs_by_p = {}
         for p, meshes in seq[name].items():
-            runs = []
+            runs_by_p[p] = []
             for m in meshes:
                 r = runners[name](p, m)
                 r["p"] = p
-                runs.append(r)
+                runs_by_p[p].append(r)
                 print(
                     f"{name:7s} p={p} mesh={m!s:10s} dofs={r['ndofs']:7d} wall={r['wall']:8.3f} s"
-                    f" rhs={r['rhs']:6d} L1={r['error']:.3e}",
+                    f" cpu={r['cpu']:8.3f} s rhs={r['rhs']:6d} L1={r['error']:.3e}",
                     flush=True,
                 )
-            runs_by_p[p] = runs
-        orders = {p: observed_orders(r) for p, r in runs_by_p.items()}
-        allruns = [r for rs in runs_by_p.values() for r in rs]
-        cheap = {f"{t:.0e}": cheapest(allruns, t) for t in TARGETS}
-        results[name] = {"runs": runs_by_p, "observed_orders": orders, "cheapest": cheap}
-
+        runs[name] = runs_by_p
+    old = (C.RESULTS if args.outdir is None else pathlib.Path(args.outdir)) / (
+        f"work_precision{'_quick' if args.quick else ''}.json"
+    )
+    if args.only and old.exists():
+        prev = json.loads(old.read_text())["results"]
+        for name in PROBLEMS:
+            if name not in runs and name in prev:
+                runs[name] = {int(p): r for p, r in prev[name]["runs"].items()}
+    results = {name: summarise(name, runs[name]) for name in PROBLEMS if name in runs}
     print()
-    for name, res in results.items():
-        print(f"== {name}: observed orders (successive meshes)")
-        for p, o in res["observed_orders"].items():
-            print(f"   p={p}: " + ", ".join("-" if v is None else f"{v:.2f}" for v in o))
-        rows = []
-        for t, c in res["cheapest"].items():
-            row = {"target": t}
-            if c is None:
-                row["answer"] = "not reached"
-            else:
-                mesh = f"{c['nx']}x{c['nz']}" if "nx" in c else f"nz={c['nz']}"
-                row["answer"] = f"p={c['p']} {mesh} ({c['wall']:.3g} s, L1 {c['error']:.2e})"
-            rows.append(row)
-        print(C.table(rows, [("target", "L1 target", ""), ("answer", "cheapest (p, h)", "")]))
+    report(results)
     data = {
         "benchmark": "work_precision",
-        "description": "L1 error against wall time of the time loop, numba kernels on 1 thread",
+        "description": "L1 error against CPU time of the run (one thread), numba kernels",
         "quick": args.quick,
         "machine": C.machine(threads=1),
         "targets": list(TARGETS),
@@ -327,7 +419,9 @@ def main(argv=None) -> int:
             name: {
                 "runs": {str(p): r for p, r in res["runs"].items()},
                 "observed_orders": {str(p): o for p, o in res["observed_orders"].items()},
+                "fitted_orders": {str(p): o for p, o in res["fitted_orders"].items()},
                 "cheapest": res["cheapest"],
+                "extrapolated": res["extrapolated"],
             }
             for name, res in results.items()
         },

@@ -16,6 +16,16 @@ Boundary conditions are data (a ghost trace or a wall flag), not branches in the
 
 ``rhs`` returns ``dU/dt`` and the net rate at which species-1 volume enters through the
 boundary (inflow minus outflow), so the time loop can close the mass balance exactly.
+
+Two implementations of ``rhs``, chosen by the ``backend`` field (default
+``kernels.default_backend()``, i.e. ``"numba"`` unless ``DGSEG_BACKEND=numpy``):
+
+* ``"numpy"``: :meth:`rhs_numpy`, the readable reference below (batched matrix products);
+* ``"numba"``: the fused kernels of ``kernels.py`` in two passes, :meth:`rhs_volume` (volume
+  term and face traces) and :meth:`rhs_faces` (numerical fluxes and their lifting), with the
+  inverse mass matrix folded into the tables.  The tables and scratch arrays are built once in
+  ``__post_init__`` from the fields (velocity, S, inflow data): change a field, build anew.
+  ``tests/test_kernels.py`` checks that both agree to 1e-13.
 """
 
 from __future__ import annotations
