@@ -116,6 +116,7 @@ def main(argv=None) -> int:
             "numba": numba.__version__,
         },
         "numba_threading_layer": numba.threading_layer(),
+        "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
         "reference": "LAMMPS granular hooke + linear_history, same box: about 8.5-10 M "
         "particle-steps/s on one core (issue 6); not run here",
     }

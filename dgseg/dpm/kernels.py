@@ -17,8 +17,16 @@ reduction order is fixed), and the same code runs serially with one chunk.
 
 from __future__ import annotations
 
-import numpy as np
-from numba import njit, prange
+import os
+
+# Every step crosses three parallel regions. With OpenMP's default spin-waiting, a second thread
+# on a core shared with other jobs costs a scheduler time slice per region (measured here: 2
+# threads 35-600x slower than 1 under load 5 on 2 cores); passive waiting cut that to 4x. Set
+# before the OpenMP runtime starts; a value chosen by the user wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np  # noqa: E402
+from numba import njit, prange  # noqa: E402
 
 OK = 0
 NEED_CAPACITY = 1
