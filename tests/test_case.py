@@ -41,7 +41,7 @@ def test_resolved_case_fills_defaults():
         "order": 1,
         "limiter": "venkat",
         "tvb_M": 0.0,
-        "venkat_K": 1.0,
+        "venkat_K": 5.0,
         "cfl": 0.9,
         "integrator": "ssprk3",
     }

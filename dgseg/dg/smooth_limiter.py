@@ -17,8 +17,10 @@ never overshoots a neighbouring mean, as with minmod), ``psi -> 1`` for differen
 against ``eps`` (smooth regions keep their slopes, like TVB's ``M h^2``), and ``psi`` is smooth,
 so the limited scheme is a smooth map.  Each direction's moment is scaled by its own psi (the
 smaller of the two faces), the higher modes by the smaller over the directions; then the
-bounds limiter keeps [0, 1].  With K = 1 the two cases above converge to 1e-10 (measured with
-``tests/test_dg_section.py``'s set-up).
+bounds limiter keeps [0, 1].  The default K = 5 (``solver.venkat_K``): with K = 1 the two cases
+above converge to 1e-10 (``tests/test_dg_section.py``'s set-up) and so does figure 2(a) on
+80 x 30, but figure 2(a) on 160 x 60 stalls at 1.8e-3; with K = 3 and K = 10 it converges to
+1e-8 by t = 4.3 (eps = (K h)^1.5 must stay above the round-off-level slopes the fine mesh has).
 """
 
 from __future__ import annotations
