@@ -24,14 +24,15 @@ def exact_solution(case):
     return HomogeneousInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
 
 
-def l1_error(case, res, n=6):
+def l1_error(case, res, n=6, solution=None):
     """int |phi_h - phi| dx dz with n x n midpoints per element (exact field is discontinuous)."""
     semi = res.semi
     s = (np.arange(n) + 0.5) / n
     x = (semi.x0[:, None] + semi.hx * s).ravel()
     z = (semi.z0[:, None] + semi.hz * s).ravel()
     X, Z = np.meshgrid(x, z)
-    ex = field_xz(X, Z, exact_solution(case), LinearShear(case.flow.alpha))
+    sol = solution or exact_solution(case)
+    ex = field_xz(X, Z, sol, LinearShear(case.flow.alpha))
     return float(np.abs(res.phi_at_points(X, Z) - ex).mean() * semi.length)
 
 
@@ -141,14 +142,8 @@ def test_graded_inflow_k2_steady_state():
     assert observed_orders([1 / 15, 1 / 30, 1 / 60], errs).min() > 0.6
 
 
-def l1_error_graded(case, res, n=6):
+def l1_error_graded(case, res):
     from dgseg.exact import GradedInflow
 
-    semi = res.semi
-    s = (np.arange(n) + 0.5) / n
-    x = (semi.x0[:, None] + semi.hx * s).ravel()
-    z = (semi.z0[:, None] + semi.hz * s).ravel()
-    X, Z = np.meshgrid(x, z)
     sol = GradedInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
-    ex = field_xz(X, Z, sol, LinearShear(case.flow.alpha))
-    return float(np.abs(res.phi_at_points(X, Z) - ex).mean() * semi.length)
+    return l1_error(case, res, solution=sol)
