@@ -10,7 +10,12 @@ means below ``steady_tol = 1e-8``; the continuous TVB limiter converges to round
 
 * ``numpy``: the reference backend (``dgseg.dg.kernels.use_backend("numpy")``, BLAS on one
   thread) -- the solver as it was before the fast kernels;
-* ``numba``: the fused kernels on one thread (the default);
+* ``numba``: the fused kernels on one thread (the default); the case's limiter is
+  ``venkat`` (``dgseg/dg/smooth_limiter.py``, numpy only, another module), so also
+* ``numba+venkat-kernel (proposed)``: with the numba kernel of that limiter switched in
+  (:func:`fast_venkat`, the change proposed for ``smooth_limiter.py``);
+* ``tvb/*``: the same with ``solver.limiter = "tvb"`` (the case's limiter when the issue was
+  opened), whose fast path is complete;
 * ``numba-Nt``: the kernels on N threads, with ``--threads N``;
 * ``steady-mode/*``: ``[time] mode = "steady"`` (x-marching, ``dgseg/steady.py``) when it exists.
 
@@ -23,6 +28,7 @@ benchmarks/results/time_to_answer{,_quick}.{json,png}.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import time
 
@@ -54,9 +60,36 @@ def l1_error(case, res, n: int = 6) -> float:
     return err * semi.length / (x.size * n * semi.nz)
 
 
-def run_one(case, label: str, backend: str, threads: int) -> dict:
+@contextlib.contextmanager
+def fast_venkat():
+    """The change proposed for ``dgseg/dg/smooth_limiter.py`` (not ours), applied in-process.
+
+    ``venkat_limiter_{1,2}d`` try the numba kernels of ``limiters.venkat_limiter_*_fast``
+    first and fall back on the numpy code; the benchmark measures what that would buy.
+    """
+    from dgseg.dg import limiters, smooth_limiter
+
+    orig1, orig2 = smooth_limiter.venkat_limiter_1d, smooth_limiter.venkat_limiter_2d
+
+    def v1(U, t, h, K):
+        n = limiters.venkat_limiter_1d_fast(U, t, h, K)
+        return orig1(U, t, h, K) if n is None else n
+
+    def v2(U, t, hx, hz, K, inflow_means):
+        n = limiters.venkat_limiter_2d_fast(U, t, hx, hz, K, inflow_means)
+        return orig2(U, t, hx, hz, K, inflow_means) if n is None else n
+
+    smooth_limiter.venkat_limiter_1d, smooth_limiter.venkat_limiter_2d = v1, v2
+    try:
+        yield
+    finally:
+        smooth_limiter.venkat_limiter_1d, smooth_limiter.venkat_limiter_2d = orig1, orig2
+
+
+def run_one(case, label: str, backend: str, threads: int, patch: bool = False) -> dict:
     C.set_threads(threads)
-    with kernels.use_backend(backend):
+    ctx = fast_venkat() if patch else contextlib.nullcontext()
+    with kernels.use_backend(backend), ctx:
         c0 = time.process_time()
         t0 = time.perf_counter()
         res = dgseg.run(case, write=False, quiet=True)
@@ -67,6 +100,7 @@ def run_one(case, label: str, backend: str, threads: int) -> dict:
     return {
         "label": label,
         "mode": case.time.mode,
+        "limiter": case.solver.limiter,
         "backend": backend,
         "threads": threads,
         "wall": s["wall_time"],
@@ -126,14 +160,23 @@ def main(argv=None) -> int:
     if args.quick:
         changes.update({"mesh.nx": 40, "mesh.nz": 15})
     case = base.replace(changes)
-    # warm-up: compile (or load from numba's cache) the kernels
-    dgseg.run(case.replace({"mesh.nx": 4, "mesh.nz": 2, "time.end": 0.05}), write=False, quiet=True)
-    configs = [("numpy", "numpy", 1), ("numba", "numba", 1)]
+    lim = case.solver.limiter
+    configs = [("numpy", case, "numpy", 1, False), ("numba", case, "numba", 1, False)]
+    if lim == "venkat":
+        configs.append(("numba+venkat-kernel (proposed)", case, "numba", 1, True))
     if args.threads > 1:
-        configs.append((f"numba-{args.threads}t", "numba", args.threads))
+        configs.append((f"numba-{args.threads}t", case, "numba", args.threads, lim == "venkat"))
+    if lim != "tvb":
+        tvb = case.replace({"solver.limiter": "tvb"})
+        configs += [("tvb/numpy", tvb, "numpy", 1, False), ("tvb/numba", tvb, "numba", 1, False)]
+    # warm-up: compile (or load from numba's cache) every kernel a configuration uses
+    for _, c, backend, threads, patch in configs:
+        run_one(
+            c.replace({"mesh.nx": 4, "mesh.nz": 2, "time.end": 0.05}), "", backend, threads, patch
+        )
     rows = []
-    for label, backend, threads in configs:
-        rows.append(run_one(case, label, backend, threads))
+    for label, c, backend, threads, patch in configs:
+        rows.append(run_one(c, label, backend, threads, patch))
         print(f"{label}: {rows[-1]['wall']:.2f} s, {rows[-1]['rhs_evaluations']} RHS", flush=True)
     has_steady = importlib.util.find_spec("dgseg.steady") is not None
     if has_steady:
@@ -142,7 +185,7 @@ def main(argv=None) -> int:
         for backend in ("numpy", "numba"):
             rows.append(run_one(sc, f"steady-mode/{backend}", backend, 1))
             print(f"steady-mode/{backend}: {rows[-1]['wall']:.2f} s", flush=True)
-    ref, ref_cpu = rows[0]["wall"], rows[0]["cpu_with_setup"]
+    ref, ref_cpu = rows[0]["wall"], rows[0]["cpu_with_setup"]  # the case as shipped, numpy
     for r in rows:
         r["speedup_vs_numpy"] = ref / r["wall"] if r["wall"] > 0 else None
         r["cpu_speedup_vs_numpy"] = (
@@ -150,6 +193,7 @@ def main(argv=None) -> int:
         )
     cols = [
         ("label", "configuration", ""),
+        ("limiter", "limiter", ""),
         ("wall", "wall s", "{:.3f}"),
         ("cpu_with_setup", "cpu s", "{:.3f}"),
         ("rhs_evaluations", "RHS", "{:d}"),

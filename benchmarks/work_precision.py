@@ -12,9 +12,10 @@ Problems (exact solutions from ``dgseg.exact`` are the oracle):
   so that z = phi0 is never an element face): two shocks meet at
   ``t_s = (phi0 + (1 - phi0) k) / S`` and leave a stationary shock at z = phi0; compared at
   ``t = 1.25 t_s`` with ``dgseg.exact.column_solution``.  TVB limiter (M = 0), CFL 0.9.
-* ``xz``: figure 2(a) (``cases/fig2a-homogeneous-simple-shear.toml``, length 4) run from the fill
-  to its steady state (``steady_tol = 1e-8``), compared with ``HomogeneousInflow`` through
-  ``field_xz`` and ``LinearShear``.  Meshes (16 x 6) 2^k, the aspect of 160 x 60.
+* ``xz``: figure 2(a) (``cases/fig2a-homogeneous-simple-shear.toml``, length 4, with the TVB
+  limiter pinned) run from the fill to its steady state (``steady_tol = 1e-8``), compared with
+  ``HomogeneousInflow`` through ``field_xz`` and ``LinearShear``.  Meshes (16 x 6) 2^k, the
+  aspect of 160 x 60.
 
 Cost is the CPU time of the run (one thread, so on an idle core it is the wall time; on the
 shared benchmark machine the wall time is inflated by other jobs, and is recorded too as
@@ -164,6 +165,7 @@ def run_xz(p: int, nx: int, nz: int, tol: float = 1e-8) -> dict:
             "mesh.nx": nx,
             "mesh.nz": nz,
             "solver.order": p,
+            "solver.limiter": "tvb",  # pinned: the case file's default changed to "venkat"
             "time.end": 60.0,
             "time.steady_tol": tol,
             "output.every": 60.0,
@@ -194,6 +196,7 @@ def run_xz(p: int, nx: int, nz: int, tol: float = 1e-8) -> dict:
         "nx": nx,
         "nz": nz,
         "steady": res.summary["steady"],
+        "steady_rate": res.summary["steady_rate"],
         "final_time": res.summary["final_time"],
     }
 
@@ -413,7 +416,11 @@ def main(argv=None) -> int:
                 "limiter": "tvb",
                 "cfl": 0.9,
             },
-            "xz": {"case": "cases/fig2a-homogeneous-simple-shear.toml", "steady_tol": 1e-8},
+            "xz": {
+                "case": "cases/fig2a-homogeneous-simple-shear.toml",
+                "limiter": "tvb",
+                "steady_tol": 1e-8,
+            },
         },
         "results": {
             name: {

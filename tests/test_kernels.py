@@ -146,6 +146,35 @@ def test_tvb_2d_fast_equals_reference(p, M, shape):
         assert rel(B, A) < TOL
 
 
+@pytest.mark.parametrize("p", [1, 2, 3])
+@pytest.mark.parametrize("K", [1.0, 5.0])
+def test_venkat_fast_equals_reference(p, K):
+    from dgseg.dg.limiters import venkat_limiter_1d_fast, venkat_limiter_2d_fast
+    from dgseg.dg.smooth_limiter import venkat_limiter_1d, venkat_limiter_2d
+
+    col = column(p, "numpy")
+    for seed in range(3):
+        U = random_state(col.shape, seed)
+        U[::3] = 0.5 + 0.01 * U[::3]
+        A, B = U.copy(), U.copy()
+        na = venkat_limiter_1d(A, col.tables, col.h, K)
+        nb = venkat_limiter_1d_fast(B, col.tables, col.h, K)
+        assert na == nb and rel(B, A) < TOL
+    for nx, nz in [(13, 9), (5, 1), (1, 4)]:
+        sec = section(p, "numpy", nx=nx, nz=nz)
+        t = sec.tables
+        im = (sec.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
+        for seed in range(3):
+            U = random_state(sec.shape, seed)
+            U[::2] = 0.5 + 0.01 * U[::2]
+            A, B = U.copy(), U.copy()
+            na = venkat_limiter_2d(A, t, sec.hx, sec.hz, K, im)
+            nb = venkat_limiter_2d_fast(B, t, sec.hx, sec.hz, K, im)
+            assert na == nb and rel(B, A) < TOL
+    with kernels.use_backend("numpy"):
+        assert venkat_limiter_1d_fast(U.reshape(-1, t.nb)[:5].copy(), col.tables, 0.1, K) is None
+
+
 @pytest.mark.parametrize("scheme", sorted(SHU_OSHER))
 @pytest.mark.parametrize("scene", ["z", "xz"])
 def test_ssp_step_fast_equals_reference(scene, scheme):

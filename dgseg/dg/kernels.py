@@ -509,6 +509,94 @@ def tvb_2d_kernel(U, mean, slope_x, slope_z, one, lin_x, lin_z, Mh2x, Mh2z, infl
     return count
 
 
+@numba.njit(cache=True, fastmath=_FM, inline="always")
+def _venkat(s, dp, dm, eps2):
+    """``smooth_limiter.venkat_factor`` for scalars: min over both faces of psi, in [0, 1]."""
+    a = abs(s)
+    sg = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+    out = 1.0
+    for d in (dp, dm):
+        b = max(d * sg, 0.0)
+        num = b * b + eps2 + 2.0 * a * b
+        den = b * b + 2.0 * a * a + a * b + eps2
+        f = num / den if den > 0.0 else 1.0
+        out = min(out, f)
+    return min(out, 1.0)
+
+
+@_pjit
+def venkat_1d_kernel(U, mean, slope, one, eps2, m):
+    """Smooth (Venkatakrishnan) slope limiter of the column, in place; count of cells changed.
+
+    Same computation as ``smooth_limiter.venkat_limiter_1d`` (the numpy reference), which
+    rescales every cell (by 1 where the factor is 1); ``m`` is scratch for the means.
+    """
+    nz, nb = U.shape
+    for j in prange(nz):
+        t = 0.0
+        for b in range(nb):
+            t += mean[b] * U[j, b]
+        m[j] = t
+    count = 0
+    for j in prange(nz):
+        s = 0.0
+        for b in range(nb):
+            s += slope[b] * U[j, b]
+        dp = 0.0
+        dm = 0.0
+        if nz > 1:
+            dp = m[j + 1] - m[j] if j < nz - 1 else m[j] - m[j - 1]
+            dm = m[j] - m[j - 1] if j > 0 else m[j + 1] - m[j]
+        f = _venkat(s, dp, dm, eps2)
+        mj = m[j]
+        for b in range(nb):
+            mp = mj * one[b]
+            U[j, b] = mp + f * (U[j, b] - mp)
+        if f < 1.0:
+            count += 1
+    return count
+
+
+@_pjit
+def venkat_2d_kernel(U, mean, slope_x, slope_z, one, lin_x, lin_z, eps2x, eps2z, inflow_means, m):
+    """Smooth slope limiter in x and z, in place (``smooth_limiter.venkat_limiter_2d``); count."""
+    nz, nx, nb = U.shape
+    for j in prange(nz):
+        for i in range(nx):
+            t = 0.0
+            for b in range(nb):
+                t += mean[b] * U[j, i, b]
+            m[j, i] = t
+    count = 0
+    for j in prange(nz):
+        for i in range(nx):
+            sx = 0.0
+            sz = 0.0
+            for b in range(nb):
+                u = U[j, i, b]
+                sx += slope_x[b] * u
+                sz += slope_z[b] * u
+            mij = m[j, i]
+            dmx = mij - (inflow_means[j] if i == 0 else m[j, i - 1])
+            dpx = m[j, i + 1] - mij if i < nx - 1 else dmx
+            dpz = 0.0
+            dmz = 0.0
+            if nz > 1:
+                dpz = m[j + 1, i] - mij if j < nz - 1 else mij - m[j - 1, i]
+                dmz = mij - m[j - 1, i] if j > 0 else m[j + 1, i] - mij
+            fx = _venkat(sx, dpx, dmx, eps2x)
+            fz = _venkat(sz, dpz, dmz, eps2z)
+            th = min(fx, fz)
+            for b in range(nb):
+                mp = mij * one[b]
+                lx = sx * lin_x[b]
+                lz = sz * lin_z[b]
+                U[j, i, b] = mp + fx * lx + fz * lz + th * (U[j, i, b] - mp - lx - lz)
+            if th < 1.0:
+                count += 1
+    return count
+
+
 # ---------------------------------------------------------------------------------------------
 # Runge-Kutta stage: out = c1 (Ui + dt L) + c0 U
 # ---------------------------------------------------------------------------------------------

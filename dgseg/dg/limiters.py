@@ -196,3 +196,42 @@ def _ratio(new: Array, old: Array) -> Array:
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(old != 0.0, new / old, 1.0)
     return np.clip(r, 0.0, 1.0)
+
+
+def venkat_limiter_1d_fast(U: Array, t: Tables1D, h: float, K: float) -> int | None:
+    """Numba version of ``smooth_limiter.venkat_limiter_1d``; None where it does not apply.
+
+    ``smooth_limiter.py`` (the numpy reference, not in this module) can call this first and
+    fall back on its own code when it returns None (numpy backend, views, p = 0).
+    """
+    if t.p == 0 or not (_fast(U, None) and U.ndim == 2):
+        return None
+    k = _kernel_tables(t)
+    m = np.empty(U.shape[0])
+    return int(kernels.venkat_1d_kernel(U, k["mean"], k["slope"], k["one"], (K * h) ** 3, m))
+
+
+def venkat_limiter_2d_fast(
+    U: Array, t: Tables2D, hx: float, hz: float, K: float, inflow_means: Array
+) -> int | None:
+    """Numba version of ``smooth_limiter.venkat_limiter_2d``; None where it does not apply."""
+    if t.p == 0 or not (_fast(U, None) and U.ndim == 3):
+        return None
+    k = _kernel_tables(t)
+    m = np.empty(U.shape[:2])
+    gm = np.ascontiguousarray(np.broadcast_to(inflow_means, (U.shape[0],)), dtype=float)
+    return int(
+        kernels.venkat_2d_kernel(
+            U,
+            k["mean"],
+            k["slope_x"],
+            k["slope_z"],
+            k["one"],
+            k["lin_x"],
+            k["lin_z"],
+            (K * hx) ** 3,
+            (K * hz) ** 3,
+            gm,
+            m,
+        )
+    )
