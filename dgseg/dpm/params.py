@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import CaseError, unknown_key_error
+from .chute import Mixture
 
 MAX_PARTICLES = 400_000
 MAX_SNAPSHOTS = 5_000
@@ -189,8 +190,6 @@ def _resolve_dpm(d: dict[str, Any], prefix: str) -> dict[str, Any]:
 
 
 def _check_mixture(d: dict[str, Any], prefix: str) -> None:
-    from .chute import Mixture
-
     L, W, H = d["box"]
     mix = Mixture.paper(d["size_ratio"], d["density_ratio"], d["phi"], L * W * H)
     if mix.n1 < 1 or mix.n2 < 1:

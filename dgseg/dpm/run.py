@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import pathlib
 import platform
@@ -130,7 +131,7 @@ def simulate(
     nend = int(round(d["end"] / dt))
     nsave = max(1, int(round(d["save_every"] / dt)))
     nsnap = max(1, int(round(d["snapshot_every"] / dt)))
-    attrs = {"name": name, "kind": "dpm", "case": output.json.dumps(output.jsonable(d))}
+    attrs = {"name": name, "kind": "dpm", "case": json.dumps(output.jsonable(d))}
     writer = output.H5Writer(paths["h5"], paths["xdmf"], attrs)
     rows: list[dict[str, float]] = []
     mean_mass = float(sim.mass.mean())
@@ -187,7 +188,7 @@ def simulate(
     result["interrupted"] = interrupted
     result["blowup"] = None if blowup is None else str(blowup)
     result["outputs"] = {k: str(p) for k, p in paths.items()}
-    writer.close({"result": output.json.dumps(output.jsonable(result))})
+    writer.close({"result": json.dumps(output.jsonable(result))})
     output.write_json(paths["json"], result)
     if rows:
         from . import plots  # matplotlib only when a figure is made

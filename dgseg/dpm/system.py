@@ -100,8 +100,7 @@ class Simulation:
         self.x = np.ascontiguousarray(x)
         self.rad = rad
         self.sp = species
-        self.volume = 4.0 / 3.0 * np.pi * rad**3
-        mass_all = density * self.volume
+        mass_all = density * 4.0 / 3.0 * np.pi * rad**3
         nsp = int(species.max()) + 1 if n else 1
         smass = np.full(max(nsp, 2), np.inf)
         for s in range(1, nsp):
@@ -352,9 +351,3 @@ class Simulation:
 
     def momentum(self) -> np.ndarray:
         return (self.mass[:, None] * self.v[: self.nflow]).sum(axis=0)
-
-    def original_order(self, a: np.ndarray) -> np.ndarray:
-        """Array in this simulation's order, back in the order the particles were given."""
-        out = np.empty_like(a)
-        out[self.order] = a
-        return out
