@@ -173,6 +173,7 @@ def test_outputs(tiny):
     for k in ("wall_time", "particle_steps_per_second", "D_com", "D_com_error", "steady"):
         assert k in on_disk
     assert on_disk["interrupted"] is False and on_disk["particle_steps_per_second"] > 1e5
+    assert on_disk["status"] == "completed" and on_disk["final_time"] == pytest.approx(0.5)
     assert on_disk["case"]["dpm"]["dt"] == pytest.approx(1e-4)
 
 
@@ -213,8 +214,12 @@ def test_refuses_to_overwrite(tiny):
 
 
 def test_interrupt_keeps_partial_outputs(tmp_path, monkeypatch):
-    """Ctrl-C (the CLI turns SIGINT/SIGTERM into KeyboardInterrupt) during the chute run."""
+    """SIGTERM during the chute run (the CLI raises a KeyboardInterrupt subclass for it): the
+    outputs are finished and the same exception comes back, so the CLI can tell it from Ctrl-C."""
     from dgseg.dpm.system import Simulation
+
+    class Terminated(KeyboardInterrupt):
+        pass
 
     calls = {"n": 0}
     orig = Simulation.advance
@@ -223,14 +228,15 @@ def test_interrupt_keeps_partial_outputs(tmp_path, monkeypatch):
         if self.g[0] != 0.0:  # the inclined chute, not the base settling
             calls["n"] += 1
             if calls["n"] > 3:
-                raise KeyboardInterrupt
+                raise Terminated
         orig(self, n)
 
     monkeypatch.setattr(Simulation, "advance", advance)
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(Terminated):
         run_dpm_case(doc("cut"), tmp_path, quiet=True)
     res = json.loads((tmp_path / "cut.json").read_text())
     assert res["interrupted"] is True and 0 < res["time_reached"] < 0.5
+    assert res["status"] == "interrupted" and res["final_time"] == res["time_reached"]
     with h5py.File(tmp_path / "cut.h5") as f:
         assert f["time"].shape[0] == 4  # t = 0 and three measurements
 
@@ -240,6 +246,7 @@ def test_blow_up_keeps_outputs(tmp_path):
         run_dpm_case(doc("boom", overlap_limit=1e-5, end=3.0), tmp_path, quiet=True)
     res = json.loads((tmp_path / "boom.json").read_text())
     assert res["blowup"] == str(err.value) and res["time_reached"] < 3.0
+    assert res["status"] == "diverged"
     assert (tmp_path / "boom.h5").exists() and (tmp_path / "boom.png").exists()
 
 

@@ -159,7 +159,7 @@ def simulate(
         writer.snapshot(sim.time, sim.x, sim.rad, sim.sp, sim.v)
 
     progress = Progress(quiet, d["end"])
-    interrupted = False
+    interrupted: KeyboardInterrupt | None = None  # Ctrl-C, or the CLI's SIGTERM subclass
     blowup: BlowUp | None = None
     wall0 = time.perf_counter()
     steps0 = sim.steps
@@ -178,15 +178,23 @@ def simulate(
                 time.perf_counter() - wall0,
                 f"D_com {rows[-1]['D_com']:+.4f}  KE {rows[-1]['kinetic_energy']:.3g}",
             )
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as e:
+        interrupted = e
     except BlowUp as e:
         blowup = e
     wall = time.perf_counter() - wall0
-    progress(sim, wall, "done" if not (interrupted or blowup) else "stopped", final=True)
+    progress(sim, wall, "done" if interrupted is None and blowup is None else "stopped", final=True)
     result = summarise(name, d, sim, rows, mix, nb, wall, setup, sim.steps - steps0)
-    result["interrupted"] = interrupted
+    result["interrupted"] = interrupted is not None
     result["blowup"] = None if blowup is None else str(blowup)
+    result["status"] = (
+        "interrupted"
+        if interrupted is not None
+        else "diverged"
+        if blowup is not None
+        else "completed"
+    )
+    result["final_time"] = sim.time
     result["outputs"] = {k: str(p) for k, p in paths.items()}
     writer.close({"result": json.dumps(output.jsonable(result))})
     output.write_json(paths["json"], result)
@@ -204,8 +212,8 @@ def simulate(
             f"wrote {paths['json']}",
             flush=True,
         )
-    if interrupted:
-        raise KeyboardInterrupt
+    if interrupted is not None:
+        raise interrupted
     if blowup is not None:
         raise blowup
     return result

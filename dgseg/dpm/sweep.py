@@ -159,7 +159,7 @@ def run_sweep_case(
             flush=True,
         )
     wall0 = time.perf_counter()
-    interrupted = False
+    interrupted: KeyboardInterrupt | None = None
     failed: dict[tuple[float, float], str] = {}
     if todo:
         from dask.distributed import Client, LocalCluster, as_completed
@@ -205,8 +205,8 @@ def run_sweep_case(
                         f"total {time.perf_counter() - wall0:.0f} s",
                         flush=True,
                     )
-        except KeyboardInterrupt:
-            interrupted = True
+        except KeyboardInterrupt as e:
+            interrupted = e
             for fut in futures:
                 fut.cancel()
         finally:
@@ -216,7 +216,14 @@ def run_sweep_case(
     summary = write_summary(
         name, sw, d, done, summary_path, png_path, complete=len(done) == len(points)
     )
-    summary["interrupted"] = interrupted
+    summary["interrupted"] = interrupted is not None
+    summary["status"] = (
+        "interrupted"
+        if interrupted is not None
+        else "completed"
+        if summary["complete"]
+        else "failed"
+    )
     summary["failed"] = {point_name(s, r): msg for (s, r), msg in failed.items()}
     summary["wall_time_this_run"] = time.perf_counter() - wall0
     output.write_json(summary_path, summary)
@@ -228,8 +235,8 @@ def run_sweep_case(
             f"crossings; wrote {summary_path} and {png_path}",
             flush=True,
         )
-    if interrupted:
-        raise KeyboardInterrupt
+    if interrupted is not None:
+        raise interrupted
     return summary
 
 
