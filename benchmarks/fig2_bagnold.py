@@ -4,7 +4,7 @@ For each shipped case (default: figure 2(e) and 2(g), 160 x 60; ``--cases`` adds
 
 1. the time-dependent run (``dgseg.run``), unless its outputs exist in ``--outdir``;
 2. PNGs of transient and steady snapshots (``dgseg.steady_figures.figure2_panels``);
-3. the steady mode (x-march, mapped and uniform psi meshes), its wall time, and the L1
+3. the steady mode (x-march on the graded, mapped and uniform psi meshes), its wall time, and the L1
    difference ``int |phi_transient - phi_steady| dx dz`` against the last transient step;
 4. the time at which the transient run became steady, judged from its saved steps (the first
    save whose save-to-save mean |d phi/dt| is below the case's steady_tol; docs/steady.md
@@ -111,7 +111,7 @@ def main() -> None:
             "pngs": [str(p) for p in pngs],
         }
         entry["transient"].update(steady_time(case, outdir))
-        for mesh in ("mapped", "uniform"):
+        for mesh in ("graded", "mapped", "uniform"):
             t0 = time.perf_counter()
             res = run_steady(case, write=False, quiet=True, psi_mesh=mesh)
             wall = time.perf_counter() - t0

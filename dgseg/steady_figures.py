@@ -5,8 +5,8 @@
 points per element and direction, at the sub-cell centres) and writes one PNG per step with
 :func:`dgseg.plots.plot_field`.  For constant S the exact shock lines of :mod:`dgseg.exact` are
 drawn on the steady panel; for the Bagnold shear rate there is no exact solution, and the
-panels carry the lower-shock line of the x-march instead when ``march_overlay`` is set (the
-``phi = (1 + phi0) / 2`` contour of the steady-mode solution).
+panels carry a contour of the x-march instead when ``march_overlay`` is set (the lower shock
+for homogeneous inflow, the middle of the fan for graded inflow).
 
 Meant to be wired into ``dgseg plot``; the benchmark script ``benchmarks/fig2_bagnold.py`` uses
 it for figure 2(e-h).
@@ -62,7 +62,9 @@ def _exact_lines(case: Case, semi) -> dict:
 
 
 def _march_line(case: Case, semi) -> dict:
-    """The lower shock of the steady-mode solution: the phi = (1 + phi0)/2 contour (x, z)."""
+    """A contour of the steady-mode solution: homogeneous inflow, the lower shock (the first
+    height where phi falls below (1 + phi0) / 2); graded inflow, the middle of the fan (the
+    highest point where phi is below 1/2)."""
     from .steady import run_steady
 
     res = run_steady(case, write=False, quiet=True)
@@ -70,13 +72,18 @@ def _march_line(case: Case, semi) -> dict:
     z = np.linspace(0.0, 1.0, 2001)
     X, Z = np.meshgrid(x, z)
     phi = res.phi_at_points(X, Z)
-    level = 0.5 * (1.0 + case.inflow.phi0) if case.inflow.kind == "homogeneous" else 0.5
+    homogeneous = case.inflow.kind == "homogeneous"
+    level = 0.5 * (1.0 + case.inflow.phi0) if homogeneous else 0.5
     zs = np.full(x.size, np.nan)
     for i in range(x.size):
-        below = np.nonzero(phi[:, i] < level)[0]  # first height where phi drops below
-        if below.size and below[0] > 0:
-            zs[i] = z[below[0]]
-    return {"steady mode": (x, zs)}
+        below = np.nonzero(phi[:, i] < level)[0]
+        if not below.size:
+            continue
+        k = below[0] if homogeneous else below[-1]
+        if 0 < k < z.size - 1:
+            zs[i] = z[k]
+    name = "steady mode: lower shock" if homogeneous else "steady mode: phi = 1/2"
+    return {name: (x, zs)}
 
 
 def figure2_panels(
