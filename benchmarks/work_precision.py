@@ -12,8 +12,9 @@ Problems (exact solutions from ``dgseg.exact`` are the oracle):
   so that z = phi0 is never an element face): two shocks meet at
   ``t_s = (phi0 + (1 - phi0) k) / S`` and leave a stationary shock at z = phi0; compared at
   ``t = 1.25 t_s`` with ``dgseg.exact.column_solution``.  TVB limiter (M = 0), CFL 0.9.
-* ``xz``: figure 2(a) (``cases/fig2a-homogeneous-simple-shear.toml``, length 4, with the TVB
-  limiter pinned) run from the fill to its steady state (``steady_tol = 1e-8``), compared with
+* ``xz``: figure 2(a) (``cases/fig2a-homogeneous-simple-shear.toml`` as shipped: length 4, its
+  limiter) run from the fill to its steady state (``steady_tol = 1e-8``, at most to t = 20; runs
+  that stop there are flagged ``steady: false``), compared with
   ``HomogeneousInflow`` through ``field_xz`` and ``LinearShear``.  Meshes (16 x 6) 2^k, the
   aspect of 160 x 60.
 
@@ -159,16 +160,18 @@ def run_shocks(p: int, nz: int) -> dict:
 
 
 # ---------------------------------------------------------------------------- x-z steady state
+T_END_XZ = 20.0  # converging runs are steady by t = 4.3 .. 8; the others stop here (flagged)
+
+
 def run_xz(p: int, nx: int, nz: int, tol: float = 1e-8) -> dict:
     case = dgseg.Case.from_toml(FIG2A).replace(
         {
             "mesh.nx": nx,
             "mesh.nz": nz,
             "solver.order": p,
-            "solver.limiter": "tvb",  # pinned: the case file's default changed to "venkat"
-            "time.end": 60.0,
+            "time.end": T_END_XZ,
             "time.steady_tol": tol,
-            "output.every": 60.0,
+            "output.every": T_END_XZ,
         }
     )
     c0 = time.process_time()
@@ -195,6 +198,7 @@ def run_xz(p: int, nx: int, nz: int, tol: float = 1e-8) -> dict:
         "h": 1.0 / nz,
         "nx": nx,
         "nz": nz,
+        "limiter": case.solver.limiter,
         "steady": res.summary["steady"],
         "steady_rate": res.summary["steady_rate"],
         "final_time": res.summary["final_time"],
@@ -418,8 +422,9 @@ def main(argv=None) -> int:
             },
             "xz": {
                 "case": "cases/fig2a-homogeneous-simple-shear.toml",
-                "limiter": "tvb",
+                "limiter": dgseg.Case.from_toml(FIG2A).solver.limiter,
                 "steady_tol": 1e-8,
+                "t_end": T_END_XZ,
             },
         },
         "results": {
