@@ -168,6 +168,20 @@ def make_limiter(case: Case, semi: Column1D | Section2D):
     return limit2
 
 
+def output_aligned_step(dt_max: float, every: float) -> float:
+    """The largest step <= dt_max that divides the output interval into whole steps.
+
+    Landing on output times with one short step per interval would change dt every interval;
+    with limiters the fixed point of the fully discrete scheme depends on dt, so each short
+    step kicks a converging steady state (measured on figure 2(a), 80 x 30: the residual jumps
+    from 5e-6 to 8e-4 and the 160 x 60 run never gets below 1.8e-3).  A constant step avoids
+    that and makes a run's result independent of whether it writes outputs.
+    """
+    if not math.isfinite(dt_max):
+        return every
+    return every / math.ceil(every / dt_max * (1.0 - 1e-12))
+
+
 def mass(semi: Column1D | Section2D, U: Array) -> float:
     """Species-1 volume ``int phi`` over the domain."""
     return float((U @ semi.tables.mean).sum() * semi.cell_measure)
@@ -515,7 +529,7 @@ def run(
                 outdir, case.name, omesh.points, omesh.cells, attrs={"dgseg": __version__}
             )
 
-    dt = case.solver.cfl * semi.stable_dt()
+    dt = output_aligned_step(case.solver.cfl * semi.stable_dt(), case.output.every)
     summary["dt"] = dt if math.isfinite(dt) else None
     steady_cb = SteadyStateCallback(semi, case.time.steady_tol)
     state_box: dict[str, State] = {}
