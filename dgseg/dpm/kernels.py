@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 
-# Every step crosses three parallel regions. With OpenMP's default spin-waiting, a second thread
+# Every step crosses two parallel regions. With OpenMP's default spin-waiting, a second thread
 # on a core shared with other jobs costs a scheduler time slice per region (measured here: 2
 # threads 35-600x slower than 1 under load 5 on 2 cores); passive waiting cut that to 4x. Set
 # before the OpenMP runtime starts; a value chosen by the user wins.
@@ -471,6 +471,86 @@ def reduce_kick(f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, hdt):
             w[i, 2] += b * tz
 
 
+@njit(parallel=True, cache=True)
+def reduce_kick_drift(
+    f, tq, fbuf, tbuf, x, v, w, mass, invm, invI, g, xref, Lx, Ly, dt, pc, cmax, cwho
+):
+    """``reduce_kick`` of one step fused with ``kick_drift`` of the next: both half kicks use
+    the same force, so this is one kick of dt and a drift (leapfrog), in one parallel region."""
+    nb = fbuf.shape[0]
+    hLx = 0.5 * Lx
+    hLy = 0.5 * Ly
+    for c in prange(pc.shape[0] - 1):
+        dm = 0.0
+        bad = -1
+        for i in range(pc[c], pc[c + 1]):
+            m = mass[i]
+            fx = m * g[0]
+            fy = m * g[1]
+            fz = m * g[2]
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            for cc in range(nb):
+                fx += fbuf[cc, i, 0]
+                fy += fbuf[cc, i, 1]
+                fz += fbuf[cc, i, 2]
+                tx += tbuf[cc, i, 0]
+                ty += tbuf[cc, i, 1]
+                tz += tbuf[cc, i, 2]
+                fbuf[cc, i, 0] = 0.0
+                fbuf[cc, i, 1] = 0.0
+                fbuf[cc, i, 2] = 0.0
+                tbuf[cc, i, 0] = 0.0
+                tbuf[cc, i, 1] = 0.0
+                tbuf[cc, i, 2] = 0.0
+            f[i, 0] = fx
+            f[i, 1] = fy
+            f[i, 2] = fz
+            tq[i, 0] = tx
+            tq[i, 1] = ty
+            tq[i, 2] = tz
+            a = dt * invm[i]
+            b = dt * invI[i]
+            v0 = v[i, 0] + a * fx
+            v1 = v[i, 1] + a * fy
+            v2 = v[i, 2] + a * fz
+            v[i, 0] = v0
+            v[i, 1] = v1
+            v[i, 2] = v2
+            w[i, 0] += b * tx
+            w[i, 1] += b * ty
+            w[i, 2] += b * tz
+            x0 = x[i, 0] + dt * v0
+            x1 = x[i, 1] + dt * v1
+            x2 = x[i, 2] + dt * v2
+            if x0 >= Lx or x0 < 0.0:
+                x0 -= Lx * np.floor(x0 / Lx)
+            if x1 >= Ly or x1 < 0.0:
+                x1 -= Ly * np.floor(x1 / Ly)
+            x[i, 0] = x0
+            x[i, 1] = x1
+            x[i, 2] = x2
+            dx = x0 - xref[i, 0]
+            if dx > hLx:
+                dx -= Lx
+            elif dx < -hLx:
+                dx += Lx
+            dy = x1 - xref[i, 1]
+            if dy > hLy:
+                dy -= Ly
+            elif dy < -hLy:
+                dy += Ly
+            dz = x2 - xref[i, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            if not d2 < 1e200:
+                bad = i
+            elif d2 > dm:
+                dm = d2
+        cmax[c] = dm
+        cwho[c] = bad
+
+
 @njit(cache=True)
 def advance(
     nsteps,
@@ -513,15 +593,19 @@ def advance(
     cwho,
     ov_limit,
 ):
-    """Up to ``nsteps`` velocity-Verlet steps. Returns ``(status, steps_done, particle,
+    """Up to ``nsteps`` velocity-Verlet steps, two parallel regions per step (forces; force
+    reduction with the kick and drift of the next step). Returns ``(status, steps_done, particle,
     max_rel_overlap, rebuilds)``; on ``NEED_CAPACITY`` the step ``steps_done`` has been drifted
     but its forces are not computed yet (see ``Simulation.advance``)."""
     skin2 = (0.5 * skin) ** 2
     rebuilds = 0
     ovmax = 0.0
     nb = cmax.shape[0]
+    if nsteps <= 0:
+        return OK, 0, -1, ovmax, rebuilds
+    kick_drift(x, v, w, f, tq, invm, invI, xref, Lx, Ly, dt, pc, cmax, cwho)
     for step in range(nsteps):
-        kick_drift(x, v, w, f, tq, invm, invI, xref, Lx, Ly, dt, pc, cmax, cwho)
+        # here the positions of this step are drifted; cmax/cwho hold the displacement check
         dm = 0.0
         for c in range(nb):
             if cwho[c] >= 0:
@@ -582,7 +666,13 @@ def advance(
             if cmax[c] > ovmax:
                 ovmax = cmax[c]
                 worst = cwho[c]
-        reduce_kick(f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, 0.5 * dt)
         if ovmax > ov_limit:
+            reduce_kick(f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, 0.5 * dt)
             return OVERLAP, step + 1, worst, ovmax, rebuilds
+        if step == nsteps - 1:
+            reduce_kick(f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, 0.5 * dt)
+        else:
+            reduce_kick_drift(
+                f, tq, fbuf, tbuf, x, v, w, mass, invm, invI, g, xref, Lx, Ly, dt, pc, cmax, cwho
+            )
     return OK, nsteps, -1, ovmax, rebuilds
