@@ -258,3 +258,25 @@ def test_no_visible_upper_shock_with_bagnold_shear_rate():
     res = run_steady(case, write=False, quiet=True, psi_mesh="uniform")
     top = res.U[-1] @ res.semi.tables.mean
     assert top.min() > 0.05, top.min()
+
+
+def test_shipped_fig2e_steady_case():
+    """``cases/fig2e-steady.toml`` (160 x 60, graded psi mesh, about 1 s): the steady state of
+    figure 2(f).  At x = 3.99 the lower shock (phi = 0.8 crossing) is at z = 0.35 and the
+    surface value is 0.229, as in the transient 160 x 60 run's steady state (0.35, 0.229);
+    bounds: one row (hz = 1/60) and 0.03.  The top row's means stay above 0.3: no pure
+    species-2 row."""
+    from pathlib import Path
+
+    case = dgseg.Case.from_toml(Path(__file__).parents[1] / "cases" / "fig2e-steady.toml")
+    res = dgseg.run(case, write=False, quiet=True)
+    s = res.summary
+    assert s["mode"] == "steady" and s["mass_balance"] < 1e-12
+    assert s["phi_min"] >= -1e-14 and s["phi_max"] <= 1 + 1e-14
+    z = np.linspace(0.0, 1.0, 6001)
+    phi = res.phi_at_points(np.full_like(z, 3.99), z)
+    z_shock = z[np.nonzero(phi < 0.8)[0][0]]
+    assert abs(z_shock - 0.35) < 1.0 / 60, z_shock
+    assert abs(phi[-1] - 0.229) < 0.03, phi[-1]
+    means = res.U @ res.semi.tables.mean
+    assert means[-1].min() > 0.25
