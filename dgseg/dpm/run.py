@@ -106,7 +106,7 @@ def simulate(
             flush=True,
         )
     if base is None:
-        base = make_base(L, W, d["seed"], contact=contact, threads=d["threads"])
+        base = make_base(L, W, d["seed"], contact=contact)  # one thread: same base for any threads
     sim = build_chute(
         mix,
         (L, W),
