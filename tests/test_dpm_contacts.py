@@ -259,3 +259,19 @@ def test_escaped_particle_is_a_blow_up():
     """A particle absurdly far above the others would need a gigantic cell grid: refused."""
     with pytest.raises(BlowUp, match="escaped"):
         Simulation([[1.0, 1.0, 0.0], [1.0, 1.0, 1e8]], [0.5, 0.5], RHO, [1, 1], (10, 10))
+
+
+def test_neighbour_list_growth_keeps_the_run():
+    """When a rebuild needs more list entries than allocated, the list grows and the step is
+    finished in Python; the trajectory matches a run that never ran out of room."""
+    a, b = gas(seed=17), gas(seed=17)
+    n = int(b.nb_start[-1])
+    b.nb_j, b.nb_hist = b.nb_j[:n].copy(), b.nb_hist[:n].copy()
+    b.tmp_j, b.tmp_hist = b.tmp_j[:n].copy(), b.tmp_hist[:n].copy()
+    for sim in (a, b):  # a wider skin: the next rebuild lists more pairs than b has room for
+        sim.skin = 0.5
+        sim.csize = 2.0 * sim.rad.max() + sim.skin
+    a.advance(2000)
+    b.advance(2000)
+    assert a.rebuilds > 1 and b.nb_j.size > n  # it did rebuild and grow
+    assert np.allclose(a.x, b.x, rtol=0, atol=1e-9) and np.allclose(a.w, b.w, atol=1e-7)
