@@ -4,8 +4,9 @@
     python benchmarks/throughput.py --quick    # 1e3 and 1e4 DOFs, a few seconds (tests)
 
 For every scene, order and mesh: the RHS (split into the volume pass, which also takes the face
-traces, and the face pass: fluxes and lifting), the stage limiter of the case default (TVB then
-Zhang-Shu bounds), the Runge-Kutta stage update, and a whole SSP-RK3 step divided by its three
+traces, and the face pass: fluxes and lifting), the stage limiter (TVB then Zhang-Shu bounds;
+also the smooth ``venkat`` limiter plus bounds, figure 2(a)'s default now, numpy for the numpy
+backend), the Runge-Kutta stage update, and a whole SSP-RK3 step (with TVB) divided by its three
 RHS evaluations (``pid_step``, everything included).  Backends: the numba kernels on one thread
 (the headline), on two threads, and the numpy reference (BLAS pinned to one thread).  Times are
 medians of repeats.
@@ -99,6 +100,34 @@ def make_limit(semi, backend: str):
     return limit2
 
 
+def make_venkat(semi, backend: str, K: float = 5.0):
+    """The smooth limiter (figure 2(a)'s default) plus bounds: the numba kernel of
+    ``limiters.venkat_limiter_*_fast`` or the numpy code of ``smooth_limiter.py``."""
+    from dgseg.dg import limiters, smooth_limiter
+
+    t = semi.tables
+    if isinstance(semi, Column1D):
+        f = limiters.venkat_limiter_1d_fast if backend == "numba" else None
+        ref = smooth_limiter.venkat_limiter_1d
+
+        def limit(U):
+            n = f(U, t, semi.h, K) if f else None
+            n = ref(U, t, semi.h, K) if n is None else n
+            return n + bounds_limiter(U, t, backend=backend)
+
+        return limit
+    im = (semi.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
+    f2 = limiters.venkat_limiter_2d_fast if backend == "numba" else None
+    ref2 = smooth_limiter.venkat_limiter_2d
+
+    def limit2(U):
+        n = f2(U, t, semi.hx, semi.hz, K, im) if f2 else None
+        n = ref2(U, t, semi.hx, semi.hz, K, im) if n is None else n
+        return n + bounds_limiter(U, t, backend=backend)
+
+    return limit2
+
+
 def measure(scene, p, ndofs_target, backend, threads, budget) -> dict:
     nx, nz = mesh_for(scene, p, ndofs_target)
     C.set_threads(threads)
@@ -130,6 +159,8 @@ def measure(scene, p, ndofs_target, backend, threads, budget) -> dict:
         timed("volume", lambda: semi.rhs_volume(U, out))
         timed("faces", lambda: semi.rhs_faces(out))
     timed("limiter", limit, Ue.copy)
+    if p > 0:
+        timed("venkat", make_venkat(semi, backend), Ue.copy)
     row["cells_limited"] = int(limit(Ue.copy()))
     row["cells"] = int(np.prod(semi.shape[:-1]))
     timed("stage", lambda: _stage(U, Ue, L, 0.75, 0.25, dt, fast))
@@ -138,7 +169,7 @@ def measure(scene, p, ndofs_target, backend, threads, budget) -> dict:
     row["pid_cpu"] = row["cpu_rhs"] / n
     row["pid_step"] = row["t_step"] / (3 * n)
     row["pid_step_cpu"] = row["cpu_step"] / (3 * n)
-    for part in ("volume", "faces", "limiter", "stage"):
+    for part in ("volume", "faces", "limiter", "venkat", "stage"):
         if f"t_{part}" in row:
             row[f"pid_{part}"] = row[f"t_{part}"] / n
             row[f"pid_{part}_cpu"] = row[f"cpu_{part}"] / n
@@ -201,6 +232,8 @@ def warm_up() -> None:
             limit = make_limit(semi, "numba")
             U = np.full(semi.shape, 0.3)
             ssp_step(U, 1e-3, semi.rhs, limit, "ssprk3")
+            if p > 0:
+                make_venkat(semi, "numba")(U.copy())
 
 
 def plot(rows: list[dict], path, quick: bool) -> None:
@@ -299,6 +332,7 @@ def main(argv=None) -> int:
         ("pid_volume", "volume", "{:.2e}"),
         ("pid_faces", "faces", "{:.2e}"),
         ("pid_limiter", "limiter", "{:.2e}"),
+        ("pid_venkat", "venkat", "{:.2e}"),
         ("pid_stage", "stage", "{:.2e}"),
         ("pid_step", "PID step", "{:.2e}"),
         ("pid_step_cpu", "(cpu)", "{:.2e}"),

@@ -53,6 +53,8 @@ def test_throughput_quick(tmp_path):
             assert finite_positive(r[k]), (k, r)
         if r["backend"] == "numba":
             assert finite_positive(r["pid_volume"]) and finite_positive(r["pid_faces"])
+        if r["p"] > 0:
+            assert finite_positive(r["pid_venkat"]), r
         assert r["ndofs"] == r["nx"] * r["nz"] * (r["p"] + 1) ** (2 if r["scene"] == "xz" else 1)
     assert "meets_target" in data["summary"]
 
