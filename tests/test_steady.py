@@ -83,6 +83,21 @@ def test_steady_mode_converges_to_exact(inflow, alpha, k):
     assert errs[-1] < 0.045, errs
 
 
+@pytest.mark.parametrize(("alpha", "S"), [(0.5, -1.5), (1.0, 1.5)])
+def test_reversed_segregation_and_plug_flow(alpha, S):
+    """S < 0 (s^a < r: species 1 rises; the exact solution is the mirror image) and plug flow
+    (alpha = 1, psi = z), homogeneous inflow, k = 2.  Measured: 0.045, 0.025, 0.0092 (S < 0),
+    0.032, 0.017, 0.0088 (plug flow); bounds as in the refinement test above."""
+    errs = []
+    for nz in (10, 20, 40):
+        case = make_case("homogeneous", alpha, 2, nz, flow__S=S)
+        errs.append(l1_error(case, run_steady(case, write=False, quiet=True)))
+    print(alpha, S, errs)
+    assert np.all(np.diff(errs) < 0), errs
+    assert np.log(errs[0] / errs[-1]) / np.log(4.0) > 0.6, errs
+    assert errs[-1] < 0.045, errs
+
+
 def test_psi_meshes_agree_with_exact():
     """alpha = 0, k = 2, 20 rows: uniform, graded and mapped psi meshes are all within 40 % of
     each other against the exact solution (measured 0.0225, 0.0273, 0.0279; on 40 rows 0.0088,
