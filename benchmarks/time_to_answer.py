@@ -30,6 +30,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
+import json
+import pathlib
 import time
 
 import _common as C  # noqa: I001  (pins BLAS threads before numpy is imported)
@@ -122,19 +124,20 @@ def plot(rows: list[dict], path, title: str) -> None:
     plt = C.matplotlib_agg()
     fig, ax = plt.subplots(figsize=(7.5, 3.8))
     labels = [r["label"] for r in rows]
-    walls = [r["wall"] for r in rows]
-    bars = ax.barh(labels, walls, color=["C3" if r["backend"] == "numpy" else "C0" for r in rows])
+    cpus = [r["cpu_with_setup"] for r in rows]
+    bars = ax.barh(labels, cpus, color=["C3" if r["backend"] == "numpy" else "C0" for r in rows])
     for b, r in zip(bars, rows, strict=True):
         ax.text(
             b.get_width(),
             b.get_y() + b.get_height() / 2,
-            f" {r['wall']:.3g} s, {r['rhs_evaluations']} RHS, L1 {r['l1_error']:.2e}",
+            f" {r['cpu_with_setup']:.3g} s cpu ({r['wall']:.3g} s wall),"
+            f" {r['rhs_evaluations']} RHS, L1 {r['l1_error']:.2e}",
             va="center",
-            fontsize=8,
+            fontsize=7,
         )
     ax.set_xscale("log")
-    ax.set_xlabel("wall time to the steady state [s]")
-    ax.set_xlim(min(walls) / 2, max(walls) * 30)
+    ax.set_xlabel("CPU time to the steady state, one thread [s]")
+    ax.set_xlim(min(cpus) / 2, max(cpus) * 60)
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -153,7 +156,17 @@ def main(argv=None) -> int:
         help="also run the kernels on this many threads (on the shared 2-core machine two "
         "threads were 11x slower than one: a descheduled thread stalls every parallel region)",
     )
+    ap.add_argument("--replot", action="store_true", help="redraw the PNG from the JSON only")
     args = ap.parse_args(argv)
+    if args.replot:
+        out = C.RESULTS if args.outdir is None else pathlib.Path(args.outdir)
+        data = json.loads(
+            (out / f"time_to_answer{'_quick' if args.quick else ''}.json").read_text()
+        )
+        mesh = f"{data['case']['mesh']['nx']} x {data['case']['mesh']['nz']}"
+        title = f"figure 2(a) {mesh}, p = {data['case']['solver']['order']}: fill to steady state"
+        plot(data["rows"], C.png_path("time_to_answer", args.outdir, args.quick), title)
+        return 0
     base = dgseg.Case.from_toml(FIG2A)
     tol = args.steady_tol or (1e-5 if args.quick else 1e-8)
     changes = {"time.end": 200.0, "time.steady_tol": tol, "output.every": 200.0}
