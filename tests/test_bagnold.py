@@ -220,7 +220,8 @@ def test_time_dependent_bagnold_steady_state_matches_march():
 
 
 def test_no_visible_upper_shock_with_bagnold_shear_rate():
-    """TBT14: with the Bagnold shear rate the upper shock of figure 2(a-d) does not develop.
+    """TBT14: with the Bagnold shear rate the upper shock of figure 2(a-d) does not develop
+    (in the figure's 0 <= x <= 4; it forms tangentially and is there by x ~ 16, docs/steady.md).
 
     Constant S (figure 2(a)): at x = 0.5 the top 20 % of psi is pure species 2 (phi = 0 above
     the shock psi2 = 1 - S (1 - phi0) x / D).  Bagnold (figure 2(e)): S = c sqrt(1 - psi) + ...
