@@ -263,3 +263,17 @@ def test_parallel_kernels_equal_reference(parallel_kernels, scene, p):
     # the states agree to round-off; a cell whose value sits at 0 to round-off may be counted as
     # limited by one backend and not the other
     assert rel(B[0], A[0]) < TOL and abs(B[3] - A[3]) <= max(1, A[3] // 100)
+
+
+@pytest.mark.parametrize("p", ORDERS)
+@pytest.mark.parametrize("shape", [(1, 1), (1, 5), (5, 1)])
+def test_rhs_degenerate_meshes(p, shape):
+    """One row or one column of elements (no interior z- or x-faces), and a one-cell column."""
+    nx, nz = shape
+    ref, fast = section(p, "numpy", nx=nx, nz=nz), section(p, "numba", nx=nx, nz=nz)
+    U = random_state(ref.shape, 1)
+    (r0, i0), (r1, i1) = ref.rhs(U), fast.rhs(U)
+    assert rel(r1, r0) < TOL and abs(i1 - i0) < TOL
+    ref, fast = column(p, "numpy", nz=nz), column(p, "numba", nz=nz)
+    U = random_state(ref.shape, 2)
+    assert rel(fast.rhs(U)[0], ref.rhs(U)[0]) < TOL
