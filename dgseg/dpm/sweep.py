@@ -35,9 +35,6 @@ def point_name(s: float, r: float) -> str:
 
 def run_point(name: str, d: dict[str, Any]) -> dict[str, Any]:
     """Run one grid point in a scratch directory; return its JSON and the bytes of its files."""
-    import numba
-
-    numba.set_num_threads(d["threads"])
     with tempfile.TemporaryDirectory(prefix="dgseg-sweep-") as tmp:
         paths = output_paths(pathlib.Path(tmp), name)
         try:
