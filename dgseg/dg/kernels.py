@@ -14,8 +14,11 @@ and lifting tables once (``B = D Minv``, ``L = T Minv``), which saves a dense ``
 product per element and per call.  The flux is ``F = phi (1 - phi) / D**e`` with
 ``D = phi + (1 - phi) k``: ``e = 1`` for TBT14 (2.9), ``e = 2`` for the Bagnold flux (3.12).
 
-Loops over element rows are ``prange`` loops: with ``NUMBA_NUM_THREADS=1`` (or
-``numba.set_num_threads(1)``) they run on one core, otherwise on all cores numba was given.
+The loops over element rows (or blocks) are ``prange`` loops, and every kernel is compiled
+twice (:class:`_Kernel`): serial, the default, and parallel, used after :func:`set_threads`
+with n > 1 (or ``DGSEG_THREADS=n``).  One thread is the default because on a shared machine a
+parallel region that waits for a descheduled thread is 10-200x slower than the serial loop
+(``docs/performance.md``).  Kernels are cached on disk by numba (``cache=True``).
 
 Backend selection: ``default_backend()`` is ``"numba"`` unless the environment variable
 ``DGSEG_BACKEND=numpy`` says otherwise; :func:`use_backend` switches it for a block of code (the
