@@ -105,7 +105,30 @@ def machine(threads: int | None = None) -> dict:
     )
     if threads is not None:
         info["cores_used"] = threads
+    info["git_commit"] = _git_commit()
     return info
+
+
+def _git_commit() -> str | None:
+    """The commit the benchmark ran on (with ``+dirty`` if the tree had changes), if known."""
+    import subprocess
+
+    try:
+        rev = subprocess.run(
+            ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return (rev + ("+dirty" if dirty else "")) or None
 
 
 def write_json(
