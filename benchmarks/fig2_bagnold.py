@@ -3,7 +3,7 @@
 For each shipped case (default: figure 2(e) and 2(g), 160 x 60; ``--cases`` adds 2(a)):
 
 1. the time-dependent run (``dgseg.run``), unless its outputs exist in ``--outdir``;
-2. PNGs of transient and steady snapshots (``dgseg.steady_figures.figure2_panels``);
+2. PNGs of transient and last snapshots (``dgseg.figures.plot_case``, copied to ``--figdir``);
 3. the steady mode (x-march on the graded, mapped and uniform psi meshes), its wall time, and the L1
    difference ``int |phi_transient - phi_steady| dx dz`` against the last transient step;
 4. the time at which the transient run became steady, judged from its saved steps (the first
@@ -27,9 +27,9 @@ import h5py
 import numpy as np
 
 import dgseg
+from dgseg.figures import plot_case
 from dgseg.solve import build_semidiscretisation, output_paths
 from dgseg.steady import run_steady
-from dgseg.steady_figures import figure2_panels
 
 ROOT = Path(__file__).resolve().parents[1]
 PANELS = {
@@ -88,8 +88,15 @@ def main() -> None:
             print(f"{name}: time-dependent run", flush=True)
             dgseg.run(case, outdir, force=True, quiet=False)
         summary = json.loads(paths["json"].read_text())
-        labels, times = PANELS.get(name, ([], []))
-        pngs = figure2_panels(case, outdir, times, figdir=figdir, labels=labels, march_overlay=True)
+        _, times = PANELS.get(name, ([], []))
+        drawn = plot_case(case.replace({"plot.times": times}), outdir)
+        pngs = []
+        for d in drawn:
+            target = figdir / Path(d["path"]).name
+            if target != Path(d["path"]):
+                figdir.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(Path(d["path"]).read_bytes())
+            pngs.append(target)
         semi = build_semidiscretisation(case)
         with h5py.File(paths["h5"], "r") as f:
             U_last = f[f"raw/{f['time'].shape[0] - 1:06d}/coefficients"][()]

@@ -375,7 +375,17 @@ def validate(doc: dict[str, Any]) -> dict[str, Any]:
 
 def _resolve_flow(data: dict[str, Any]) -> None:
     flow, mix = data["flow"], data["mixture"]
-    k_minus_r = mix["size_ratio"] ** mix["a"] - mix["density_ratio"]
+    try:
+        k = mix["size_ratio"] ** mix["a"]
+    except OverflowError:
+        k = math.inf
+    if not 1e-12 <= k <= 1e12:
+        raise CaseError(
+            "mixture.a",
+            mix["a"],
+            f"k = size_ratio**a = {k:.3g} must lie in [1e-12, 1e12] (a = 1..3 are the usual values)",
+        )
+    k_minus_r = k - mix["density_ratio"]
     if flow["shear_rate"] == "constant":
         if "M" in flow:
             raise CaseError("flow.M", flow["M"], "only with shear_rate = 'bagnold'")

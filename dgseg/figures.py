@@ -71,13 +71,50 @@ def plot_case(case: Case, outdir: str | Path = "out") -> list[dict[str, Any]]:
 
 
 def _exact_lines(case: Case, x: Array) -> dict | None:
-    if case.flow.shear_rate != "constant" or case.scene != "xz":
+    """Exact shock lines (constant S); for the Bagnold shear rate, which has no exact solution,
+    a contour of the steady-mode solution instead (:func:`march_lines`)."""
+    if case.scene != "xz":
         return None
+    if case.flow.shear_rate != "constant":
+        return march_lines(case, x)
     from .exact_run import exact_solution
     from .physics import make_velocity
 
     velocity = make_velocity(case.flow.velocity, case.flow.alpha)
-    return exact_overlay(exact_solution(case), x, velocity)
+    sol = exact_solution(case)
+    return exact_overlay(sol, x, velocity, fan_edges=case.inflow.kind != "homogeneous")
+
+
+def march_lines(case: Case, x: Array) -> dict:
+    """A contour of the x-marched steady state (``time.mode = "steady"``), as a reference line:
+    homogeneous inflow, the lower shock (lowest height where phi falls below (1 + phi0) / 2);
+    graded inflow, the middle of the fan (highest height where phi is below 1/2)."""
+    from .steady import run_steady
+
+    res = run_steady(case.replace({"time.mode": "steady"}), write=False, quiet=True)
+    z = np.linspace(0.0, 1.0, 2001)
+    X, Z = np.meshgrid(x, z)
+    phi = res.phi_at_points(X, Z)
+    homogeneous = case.inflow.kind == "homogeneous"
+    level = 0.5 * (1.0 + case.inflow.phi0) if homogeneous else 0.5
+    zs = np.full(x.size, np.nan)
+    for i in range(x.size):
+        below = np.nonzero(phi[:, i] < level)[0]
+        if below.size:
+            k = below[0] if homogeneous else below[-1]
+            if 0 < k < z.size - 1:
+                zs[i] = z[k]
+    name = "steady mode: lower shock" if homogeneous else "steady mode: phi = 1/2"
+    return {name: (x, zs)}
+
+
+def _title(case: Case, when: str) -> str:
+    kind = "homogeneous" if case.inflow.kind == "homogeneous" else "normally graded"
+    if case.flow.shear_rate == "constant":
+        rate = f"constant S = {case.S:g}"
+    else:
+        rate = f"Bagnold shear rate, M = {case.flow.M:g}"
+    return f"{case.name}: {kind} inflow, {rate}, {when} ({case.mesh.nx} x {case.mesh.nz})"
 
 
 def _plot_dg_fields(case: Case, outdir: Path, plot: dict) -> list[dict[str, Any]]:
@@ -108,14 +145,15 @@ def _plot_dg_fields(case: Case, outdir: Path, plot: dict) -> list[dict[str, Any]
             phi = evaluate(semi, U, X, Z)
             last = i == len(times) - 1
             lines = _exact_lines(case, x) if (last and plot["exact_lines"]) else None
+            steady = case.time.mode == "steady"
+            when = "steady mode" if steady else f"t = {times[i]:g}"
             res = plot_field(
-                outdir / f"{case.name}-t{times[i]:g}.png",
+                outdir / (f"{case.name}.png" if steady else f"{case.name}-t{times[i]:g}.png"),
                 x,
                 z,
                 phi,
                 shocks=lines,
-                title=f"{case.name}: t = {times[i]:g}"
-                + (" (exact shocks in white)" if lines else ""),
+                title=_title(case, when),
                 figsize=(10.0, 3.0),
             )
             res["time"] = float(times[i])

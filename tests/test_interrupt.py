@@ -83,8 +83,8 @@ def test_signal_keeps_saved_steps(tmp_path, sig, code):
 
 
 def test_restart_gives_the_uninterrupted_answer(tmp_path):
-    end = 0.6
-    case, out, proc = start(tmp_path, nx=20, nz=10, end=end, every=0.02)
+    end = 3.0  # long enough that the run cannot finish before the signal arrives
+    case, out, proc = start(tmp_path, nx=20, nz=10, end=end, every=0.05)
     wait_for_steps(out, 5, proc)
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=60)
@@ -115,7 +115,7 @@ def test_restart_gives_the_uninterrupted_answer(tmp_path):
     assert np.max(np.abs(U - straight.U)) < 1e-13
     assert info["mass_balance"] < 1e-12
     _, _, times, _ = read_series(out / "long.xdmf")
-    assert np.allclose(np.diff(times), 0.02)  # no step lost or repeated across the restart
+    assert np.allclose(np.diff(times), 0.05)  # no step lost or repeated across the restart
 
 
 def test_kill9_never_corrupts(tmp_path):

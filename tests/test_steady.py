@@ -6,6 +6,7 @@ route (same JSON keys, same HDF5 layout) and its long-time state.
 """
 
 import json
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -203,18 +204,20 @@ def test_shipped_cases_validate(name):
 
 
 def test_figure2_panels_from_outputs(tmp_path):
-    """PNGs of a transient run (one transient and the steady panel) and of a steady-mode run,
-    at figsize * dpi pixels, with the exact shock lines on the steady panel (constant S)."""
+    """dgseg.figures.plot_case on a transient run (one transient and the last panel) and on a
+    steady-mode run: PNGs at figsize * dpi pixels, exact shock lines on the last panel."""
     import matplotlib.image
 
-    from dgseg.steady_figures import figure2_panels
+    from dgseg.figures import plot_case
 
     case = section_case(mesh__nx=14, mesh__nz=10, time__end=2.0, output__every=0.5)
     dgseg.run(case, tmp_path / "t", quiet=True)
-    paths = figure2_panels(case, tmp_path / "t", [0.5], labels=["(a)", "(b)"])
-    assert [p.name for p in paths] == ["section-t0.5.png", "section-steady.png"]
+    drawn = plot_case(case.replace({"plot.times": [0.5]}), tmp_path / "t")
+    assert [Path(d["path"]).name for d in drawn] == ["section-t0.5.png", "section-t2.png"]
+    assert drawn[-1]["shocks"] and not drawn[0]["shocks"]
     steady = case.replace({"time.mode": "steady"})
     run_steady(steady, tmp_path / "s", quiet=True)
-    (p,) = figure2_panels(steady, tmp_path / "s")
-    for path in [*paths, p]:
-        assert matplotlib.image.imread(path).shape[:2] == (300, 800)
+    (d,) = plot_case(steady, tmp_path / "s")
+    assert Path(d["path"]).name == "section.png" and d["shocks"]
+    for path in [*(x["path"] for x in drawn), d["path"]]:
+        assert matplotlib.image.imread(path).shape[:2] == (300, 1000)
