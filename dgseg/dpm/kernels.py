@@ -177,50 +177,99 @@ def rebuild(
     return n
 
 
+@njit(inline="always")
+def _kick(i, v, w, fx, fy, fz, tx, ty, tz, a, b):
+    """v += a f, w += b tau for particle i."""
+    v[i, 0] += a * fx
+    v[i, 1] += a * fy
+    v[i, 2] += a * fz
+    w[i, 0] += b * tx
+    w[i, 1] += b * ty
+    w[i, 2] += b * tz
+
+
+@njit(inline="always")
+def _drift(i, x, v, xref, Lx, Ly, dt):
+    """x += dt v, wrapped into the periodic box; returns the squared (minimum-image)
+    displacement since the last list build."""
+    x0 = x[i, 0] + dt * v[i, 0]
+    x1 = x[i, 1] + dt * v[i, 1]
+    x2 = x[i, 2] + dt * v[i, 2]
+    if x0 >= Lx or x0 < 0.0:
+        x0 -= Lx * np.floor(x0 / Lx)
+    if x1 >= Ly or x1 < 0.0:
+        x1 -= Ly * np.floor(x1 / Ly)
+    x[i, 0] = x0
+    x[i, 1] = x1
+    x[i, 2] = x2
+    dx = x0 - xref[i, 0]
+    if dx > 0.5 * Lx:
+        dx -= Lx
+    elif dx < -0.5 * Lx:
+        dx += Lx
+    dy = x1 - xref[i, 1]
+    if dy > 0.5 * Ly:
+        dy -= Ly
+    elif dy < -0.5 * Ly:
+        dy += Ly
+    dz = x2 - xref[i, 2]
+    return dx * dx + dy * dy + dz * dz
+
+
+@njit(inline="always")
+def _gather(i, f, tq, fbuf, tbuf, m, g):
+    """Gravity plus the chunk slabs into f[i], tq[i]; the slabs are cleared."""
+    fx = m * g[0]
+    fy = m * g[1]
+    fz = m * g[2]
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    for cc in range(fbuf.shape[0]):
+        fx += fbuf[cc, i, 0]
+        fy += fbuf[cc, i, 1]
+        fz += fbuf[cc, i, 2]
+        tx += tbuf[cc, i, 0]
+        ty += tbuf[cc, i, 1]
+        tz += tbuf[cc, i, 2]
+        fbuf[cc, i, 0] = 0.0
+        fbuf[cc, i, 1] = 0.0
+        fbuf[cc, i, 2] = 0.0
+        tbuf[cc, i, 0] = 0.0
+        tbuf[cc, i, 1] = 0.0
+        tbuf[cc, i, 2] = 0.0
+    f[i, 0] = fx
+    f[i, 1] = fy
+    f[i, 2] = fz
+    tq[i, 0] = tx
+    tq[i, 1] = ty
+    tq[i, 2] = tz
+    return fx, fy, fz, tx, ty, tz
+
+
 @njit(parallel=True, cache=True)
 def kick_drift(x, v, w, f, tq, invm, invI, xref, Lx, Ly, dt, pc, cmax, cwho):
     """First half kick and drift; per chunk the largest squared displacement since the last
     list build (``cmax``) and a particle with a non-finite position (``cwho``, -1 if none)."""
     hdt = 0.5 * dt
-    hLx = 0.5 * Lx
-    hLy = 0.5 * Ly
     for c in prange(pc.shape[0] - 1):
         dm = 0.0
         bad = -1
         for i in range(pc[c], pc[c + 1]):
-            a = hdt * invm[i]
-            b = hdt * invI[i]
-            v0 = v[i, 0] + a * f[i, 0]
-            v1 = v[i, 1] + a * f[i, 1]
-            v2 = v[i, 2] + a * f[i, 2]
-            v[i, 0] = v0
-            v[i, 1] = v1
-            v[i, 2] = v2
-            w[i, 0] += b * tq[i, 0]
-            w[i, 1] += b * tq[i, 1]
-            w[i, 2] += b * tq[i, 2]
-            x0 = x[i, 0] + dt * v0
-            x1 = x[i, 1] + dt * v1
-            x2 = x[i, 2] + dt * v2
-            if x0 >= Lx or x0 < 0.0:
-                x0 -= Lx * np.floor(x0 / Lx)
-            if x1 >= Ly or x1 < 0.0:
-                x1 -= Ly * np.floor(x1 / Ly)
-            x[i, 0] = x0
-            x[i, 1] = x1
-            x[i, 2] = x2
-            dx = x0 - xref[i, 0]
-            if dx > hLx:
-                dx -= Lx
-            elif dx < -hLx:
-                dx += Lx
-            dy = x1 - xref[i, 1]
-            if dy > hLy:
-                dy -= Ly
-            elif dy < -hLy:
-                dy += Ly
-            dz = x2 - xref[i, 2]
-            d2 = dx * dx + dy * dy + dz * dz
+            _kick(
+                i,
+                v,
+                w,
+                f[i, 0],
+                f[i, 1],
+                f[i, 2],
+                tq[i, 0],
+                tq[i, 1],
+                tq[i, 2],
+                hdt * invm[i],
+                hdt * invI[i],
+            )
+            d2 = _drift(i, x, v, xref, Lx, Ly, dt)
             if not d2 < 1e200:
                 bad = i
             elif d2 > dm:
@@ -432,43 +481,10 @@ def forces(
 def reduce_kick(f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, hdt):
     """Sum the chunk slabs (and gravity) into ``f``/``tq``, clear the slabs, second half kick
     (``hdt = 0`` only gathers the forces)."""
-    nb = fbuf.shape[0]
     for c in prange(pc.shape[0] - 1):
         for i in range(pc[c], pc[c + 1]):
-            m = mass[i]
-            fx = m * g[0]
-            fy = m * g[1]
-            fz = m * g[2]
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
-            for cc in range(nb):
-                fx += fbuf[cc, i, 0]
-                fy += fbuf[cc, i, 1]
-                fz += fbuf[cc, i, 2]
-                tx += tbuf[cc, i, 0]
-                ty += tbuf[cc, i, 1]
-                tz += tbuf[cc, i, 2]
-                fbuf[cc, i, 0] = 0.0
-                fbuf[cc, i, 1] = 0.0
-                fbuf[cc, i, 2] = 0.0
-                tbuf[cc, i, 0] = 0.0
-                tbuf[cc, i, 1] = 0.0
-                tbuf[cc, i, 2] = 0.0
-            f[i, 0] = fx
-            f[i, 1] = fy
-            f[i, 2] = fz
-            tq[i, 0] = tx
-            tq[i, 1] = ty
-            tq[i, 2] = tz
-            a = hdt * invm[i]
-            b = hdt * invI[i]
-            v[i, 0] += a * fx
-            v[i, 1] += a * fy
-            v[i, 2] += a * fz
-            w[i, 0] += b * tx
-            w[i, 1] += b * ty
-            w[i, 2] += b * tz
+            fx, fy, fz, tx, ty, tz = _gather(i, f, tq, fbuf, tbuf, mass[i], g)
+            _kick(i, v, w, fx, fy, fz, tx, ty, tz, hdt * invm[i], hdt * invI[i])
 
 
 @njit(parallel=True, cache=True)
@@ -477,72 +493,13 @@ def reduce_kick_drift(
 ):
     """``reduce_kick`` of one step fused with ``kick_drift`` of the next: both half kicks use
     the same force, so this is one kick of dt and a drift (leapfrog), in one parallel region."""
-    nb = fbuf.shape[0]
-    hLx = 0.5 * Lx
-    hLy = 0.5 * Ly
     for c in prange(pc.shape[0] - 1):
         dm = 0.0
         bad = -1
         for i in range(pc[c], pc[c + 1]):
-            m = mass[i]
-            fx = m * g[0]
-            fy = m * g[1]
-            fz = m * g[2]
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
-            for cc in range(nb):
-                fx += fbuf[cc, i, 0]
-                fy += fbuf[cc, i, 1]
-                fz += fbuf[cc, i, 2]
-                tx += tbuf[cc, i, 0]
-                ty += tbuf[cc, i, 1]
-                tz += tbuf[cc, i, 2]
-                fbuf[cc, i, 0] = 0.0
-                fbuf[cc, i, 1] = 0.0
-                fbuf[cc, i, 2] = 0.0
-                tbuf[cc, i, 0] = 0.0
-                tbuf[cc, i, 1] = 0.0
-                tbuf[cc, i, 2] = 0.0
-            f[i, 0] = fx
-            f[i, 1] = fy
-            f[i, 2] = fz
-            tq[i, 0] = tx
-            tq[i, 1] = ty
-            tq[i, 2] = tz
-            a = dt * invm[i]
-            b = dt * invI[i]
-            v0 = v[i, 0] + a * fx
-            v1 = v[i, 1] + a * fy
-            v2 = v[i, 2] + a * fz
-            v[i, 0] = v0
-            v[i, 1] = v1
-            v[i, 2] = v2
-            w[i, 0] += b * tx
-            w[i, 1] += b * ty
-            w[i, 2] += b * tz
-            x0 = x[i, 0] + dt * v0
-            x1 = x[i, 1] + dt * v1
-            x2 = x[i, 2] + dt * v2
-            if x0 >= Lx or x0 < 0.0:
-                x0 -= Lx * np.floor(x0 / Lx)
-            if x1 >= Ly or x1 < 0.0:
-                x1 -= Ly * np.floor(x1 / Ly)
-            x[i, 0] = x0
-            x[i, 1] = x1
-            x[i, 2] = x2
-            dx = x0 - xref[i, 0]
-            if dx > hLx:
-                dx -= Lx
-            elif dx < -hLx:
-                dx += Lx
-            dy = x1 - xref[i, 1]
-            if dy > hLy:
-                dy -= Ly
-            elif dy < -hLy:
-                dy += Ly
-            dz = x2 - xref[i, 2]
-            d2 = dx * dx + dy * dy + dz * dz
+            fx, fy, fz, tx, ty, tz = _gather(i, f, tq, fbuf, tbuf, mass[i], g)
+            _kick(i, v, w, fx, fy, fz, tx, ty, tz, dt * invm[i], dt * invI[i])
+            d2 = _drift(i, x, v, xref, Lx, Ly, dt)
             if not d2 < 1e200:
                 bad = i
             elif d2 > dm:
