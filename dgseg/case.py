@@ -383,7 +383,7 @@ def _resolve_flow(data: dict[str, Any]) -> None:
         raise CaseError(
             "mixture.a",
             mix["a"],
-            f"k = size_ratio**a = {k:.3g} must lie in [1e-12, 1e12] (a = 1..3 are the usual values)",
+            f"k = size_ratio**a = {k:.3g} must lie in [1e-12, 1e12] (a is usually 1 to 3)",
         )
     k_minus_r = k - mix["density_ratio"]
     if flow["shear_rate"] == "constant":

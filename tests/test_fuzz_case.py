@@ -11,12 +11,16 @@ import dgseg
 from dgseg.case import TABLES
 
 scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(-10**6, 10**6),
-    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=12),
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**6), 10**6),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=12),
     st.lists(st.floats(-2, 2), max_size=3),
 )
 keys = st.sampled_from(
-    ["name", "scene", "kind", "compare"] + [f"{t}.{k}" for t, ks in TABLES.items() for k in ks]
+    ["name", "scene", "kind", "compare"]
+    + [f"{t}.{k}" for t, ks in TABLES.items() for k in ks]
     + ["mixture.sizeratio", "flow.s", "bogus", "mesh.nx.extra"]
 )
 

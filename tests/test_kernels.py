@@ -158,7 +158,8 @@ def test_venkat_fast_equals_reference(p, K):
         U = random_state(col.shape, seed)
         U[::3] = 0.5 + 0.01 * U[::3]
         A, B = U.copy(), U.copy()
-        na = venkat_limiter_1d(A, col.tables, col.h, K)
+        with kernels.use_backend("numpy"):  # the numpy reference (it calls the kernel otherwise)
+            na = venkat_limiter_1d(A, col.tables, col.h, K)
         nb = venkat_limiter_1d_fast(B, col.tables, col.h, K)
         assert na == nb and rel(B, A) < TOL
     for nx, nz in [(13, 9), (5, 1), (1, 4)]:
@@ -169,7 +170,8 @@ def test_venkat_fast_equals_reference(p, K):
             U = random_state(sec.shape, seed)
             U[::2] = 0.5 + 0.01 * U[::2]
             A, B = U.copy(), U.copy()
-            na = venkat_limiter_2d(A, t, sec.hx, sec.hz, K, im)
+            with kernels.use_backend("numpy"):
+                na = venkat_limiter_2d(A, t, sec.hx, sec.hz, K, im)
             nb = venkat_limiter_2d_fast(B, t, sec.hx, sec.hz, K, im)
             assert na == nb and rel(B, A) < TOL
     with kernels.use_backend("numpy"):

@@ -414,7 +414,7 @@ def bounds_kernel(U, Vc, mean, one, vcmax, lo, hi):
             if not np.isfinite(th):
                 th = 0.0
             for b in range(nb):
-                mp = mc * one[b]
+                mp = m[i] * one[b]  # keep the mean itself: mass is conserved exactly
                 U[e0 + i, b] = mp + th * (Ut[b, i] - mp)
             count += 1
     return count

@@ -71,7 +71,8 @@ def bounds_limiter(
 ) -> int:
     """Zhang-Shu scaling into [lo, hi] at the check points, in place; returns cells limited."""
     if t.p == 0:
-        np.clip(U, lo, hi, out=U)  # a p = 0 mean leaves [0, 1] only by round-off
+        # a p = 0 value is its mean: below the stable CFL it leaves [0, 1] only by round-off,
+        # and clipping it would change the mass; the divergence check sees larger excursions
         return 0
     if _fast(U, backend):
         k = _kernel_tables(t)
@@ -83,10 +84,11 @@ def bounds_limiter(
     bad = (vmin < lo) | (vmax > hi)
     if not bad.any():
         return 0
-    m = np.clip(U[bad] @ t.mean, lo, hi)
+    m = U[bad] @ t.mean
+    mc = np.clip(m, lo, hi)  # theta from the clipped mean; the mean itself is kept (mass)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        th_hi = np.where(vmax[bad] > hi, (hi - m) / (vmax[bad] - m), 1.0)
-        th_lo = np.where(vmin[bad] < lo, (m - lo) / (m - vmin[bad]), 1.0)
+        th_hi = np.where(vmax[bad] > hi, (hi - mc) / (vmax[bad] - mc), 1.0)
+        th_lo = np.where(vmin[bad] < lo, (mc - lo) / (mc - vmin[bad]), 1.0)
     theta = np.clip(np.minimum(th_hi, th_lo), 0.0, 1.0)
     theta = np.where(np.isfinite(theta), theta, 0.0)[:, None]
     mean_part = m[:, None] * t.one[None, :]

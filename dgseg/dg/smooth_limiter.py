@@ -1,5 +1,9 @@
 """A smooth slope limiter, so that steady states converge (solver.limiter = "venkat").
 
+The numpy code below is the readable reference; with the numba backend (the default) the
+functions hand over to ``kernels.venkat_1d_kernel`` / ``venkat_2d_kernel``, which
+``tests/test_kernels.py`` checks against it to 1e-13.
+
 The minmod (TVB) limiter of ``limiters.py`` is a non-smooth map of the coefficients.  On some
 steady problems the limited iteration then settles into a limit cycle instead of the steady
 state: figure 2(c) parameters (graded inflow), 50 x 30, p = 1 and alpha = 0.5 stall at a mean
@@ -27,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .limiters import _differences
+from .limiters import _differences, venkat_limiter_1d_fast, venkat_limiter_2d_fast
 from .tables import Tables1D, Tables2D
 
 Array = np.ndarray
@@ -52,6 +56,9 @@ def venkat_limiter_1d(U: Array, t: Tables1D, h: float, K: float) -> int:
     """Smooth slope limiter on (nz, nb) coefficients, in place; returns elements changed."""
     if t.p == 0:
         return 0
+    n = venkat_limiter_1d_fast(U, t, h, K)  # the numba kernel (kernels.venkat_1d_kernel)
+    if n is not None:
+        return n
     m = U @ t.mean
     s = U @ t.slope
     dp, dm = _differences(m, 0, None)
@@ -67,6 +74,9 @@ def venkat_limiter_2d(
     """Smooth slope limiter on (nz, nx, nb) coefficients, in place; returns elements changed."""
     if t.p == 0:
         return 0
+    n = venkat_limiter_2d_fast(U, t, hx, hz, K, inflow_means)
+    if n is not None:
+        return n
     m = U @ t.mean
     sx = U @ t.slope_x
     sz = U @ t.slope_z
