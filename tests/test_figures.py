@@ -37,18 +37,25 @@ def test_figure1_from_shipped_case(tmp_path):
         assert panel["model"]["x_s"] == pytest.approx(sol.x_s)
 
 
-@pytest.mark.parametrize("name", ["fig2a-homogeneous-simple-shear", "fig2c-graded-simple-shear"])
+FIG2 = sorted(p.stem for p in CASES.glob("fig2*.toml"))
+
+
+@pytest.mark.parametrize("name", FIG2)
 def test_figure2_panels_plot_the_solver_data(name, tmp_path):
-    """A coarse version of the shipped case (same keys, 40 x 15 elements, t = 2): the PNGs
-    exist with the expected size and their pixels' data are the DG solution's values."""
+    """Every shipped figure-2 case, coarsened (same keys, 40 x 15 elements, t = 5): the PNGs
+    exist with the expected size, their data are the DG solution's values, and the last panel
+    carries the exact shock lines (constant S) or the steady-mode reference line (Bagnold)."""
     case = dgseg.Case.from_toml(CASES / f"{name}.toml").replace(
-        {"mesh.nx": 40, "mesh.nz": 15, "time.end": 2.0}
+        {"mesh.nx": 40, "mesh.nz": 15, "time.end": 5.0, "output.every": 0.5, "plot.times": [1.0]}
     )
     res = dgseg.run(case, tmp_path, quiet=True)
     drawn = plot_case(case, tmp_path)
-    assert [d["time"] for d in drawn] == [1.0, 2.0]
+    if case.time.mode == "steady":  # one step, the steady state
+        assert len(drawn) == 1
+    else:  # the snapshot nearest t = 1 and the last step
+        assert len(drawn) == 2 and drawn[0]["time"] == 1.0 and not drawn[0]["shocks"]
     x, z = sampling_grid(res.semi, 4)
     X, Z = np.meshgrid(x, z)
     assert np.array_equal(drawn[-1]["phi"], evaluate(res.semi, res.U, X, Z))
     assert png_size(Path(drawn[-1]["path"])) == (1000, 300)
-    assert drawn[-1]["shocks"] and not drawn[0]["shocks"]
+    assert drawn[-1]["shocks"]
