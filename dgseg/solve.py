@@ -32,7 +32,7 @@ from .dg.semidiscretisation import Column1D, Section2D
 from .dg.tables import eval_basis, gauss, tables_1d, tables_2d
 from .dg.timestepping import Callback, SolverDiverged, State, integrate
 from .errors import CaseError
-from .io.xdmf import XdmfSeriesWriter, atomic_write_text
+from .io.xdmf import XdmfSeriesWriter, atomic_write_text, signals_deferred
 from .physics import bagnold_S, make_flux, make_velocity
 
 Array = np.ndarray
@@ -304,11 +304,13 @@ class SaveCallback(Callback):
         self.last_saved = -math.inf
 
     def _save(self, state: State) -> None:
-        self.writer.write_step(
-            state.t, {"phi": self.omesh.values(state.U)}, {"coefficients": state.U}
-        )
-        self.last_saved = state.t
-        self.on_save(state)
+        # the step and its record for the JSON together: an interrupt cannot fall in between
+        with signals_deferred():
+            self.writer.write_step(
+                state.t, {"phi": self.omesh.values(state.U)}, {"coefficients": state.U}
+            )
+            self.last_saved = state.t
+            self.on_save(state)
 
     def initialize(self, state: State) -> None:  # noqa: D102
         if not self.writer.steps or self.writer.steps[-1][0] < state.t:
