@@ -9,12 +9,11 @@ for the column (scene z, against the exact solution), plus chute sections (scene
 alpha = 0 (u = 0 at the base) and with the Bagnold velocity and shear rate (sqrt(1 - z) has an
 infinite slope at the surface), and CFL numbers up to the documented limit (1) and above it.
 
-Each row checks: no NaN/Inf; 0 <= phi <= 1 to accumulated round-off (5e-11: about 1e-15 per
-step over up to 1e4 steps; cell means are never clipped, so mass stays exact) at every check
-point; the species-1 balance closed to 1e-12 relative; for the column, the L1 error against
-the exact solution at t = 0.6 x (time to full segregation: both shocks in flight) below 2.5 h
-(each shock smeared over about one element costs about h x jump); above the stable CFL:
-stable as above, or stopped with a clear message.
+Each row checks: no NaN/Inf; 0 <= phi <= 1 to round-off (1e-13) at every check point; the
+species-1 balance closed to 1e-12 relative; for the column, the L1 error against the exact
+solution at t = 0.6 x (time to full segregation: both shocks in flight) below 2.5 h (each
+shock smeared over about one element costs about h x jump); above the stable CFL: stable as
+above, or stopped with a clear message.
 
     python benchmarks/stability.py            # the full matrix (about 1500 runs)
     python benchmarks/stability.py --quick    # a sample, in seconds
@@ -102,7 +101,7 @@ def check(doc: dict, compare: bool, above_limit: bool) -> dict:
         mass_balance=s["mass_balance"],
     )
     ok = bool(np.all(np.isfinite(res.U)))
-    ok &= s["phi_min"] >= -5e-11 and s["phi_max"] <= 1 + 5e-11
+    ok &= s["phi_min"] >= -1e-13 and s["phi_max"] <= 1 + 1e-13
     ok &= s["mass_balance"] <= 1e-12
     if compare:
         h = 1.0 / doc["mesh"]["nz"]

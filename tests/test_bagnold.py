@@ -205,7 +205,7 @@ def test_time_dependent_bagnold_steady_state_matches_march():
         res[mesh] = run_steady(case, write=False, quiet=True, psi_mesh=mesh)
         errs[mesh] = _l1_difference(res[mesh], ref)
     for r in (t, *res.values()):
-        assert r.summary["phi_min"] >= -1e-12 and r.summary["phi_max"] <= 1 + 1e-12
+        assert r.summary["phi_min"] >= -1e-14 and r.summary["phi_max"] <= 1 + 1e-14
     diff = _l1_difference(t, res["graded"])
     print("L1 difference", diff, "errors", errs)
     assert diff < 0.01, diff
@@ -273,7 +273,7 @@ def test_shipped_fig2e_steady_case():
     res = dgseg.run(case, write=False, quiet=True)
     s = res.summary
     assert s["mode"] == "steady" and s["mass_balance"] < 1e-12
-    assert s["phi_min"] >= -1e-12 and s["phi_max"] <= 1 + 1e-12
+    assert s["phi_min"] >= -1e-14 and s["phi_max"] <= 1 + 1e-14
     z = np.linspace(0.0, 1.0, 6001)
     phi = res.phi_at_points(np.full_like(z, 3.99), z)
     z_shock = z[np.nonzero(phi < 0.8)[0][0]]

@@ -51,7 +51,7 @@ def test_column_shocks_speeds_and_final_state(phi0, k, order):
         assert abs(low[0] - exact["psi1"]) < h
         assert abs(up[0] - exact["psi2"]) < h
         assert res.summary["mass_balance"] < 1e-13
-        assert res.summary["phi_min"] >= -1e-12 and res.summary["phi_max"] <= 1 + 1e-12
+        assert res.summary["phi_min"] >= -1e-14 and res.summary["phi_max"] <= 1 + 1e-14
     case = column_case(
         mixture__size_ratio=k,
         initial__phi=phi0,

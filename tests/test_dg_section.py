@@ -74,7 +74,7 @@ def test_steady_shocks_on_exact_lines(alpha):
         iface = crossings_in_z(res, x, 0.5, z)
         assert iface.size == 1 and abs(iface[0] - vel.z_of_psi(phi0)) < hz
     assert res.summary["mass_balance"] < 1e-12
-    assert res.summary["phi_min"] >= -1e-12 and res.summary["phi_max"] <= 1 + 1e-12
+    assert res.summary["phi_min"] >= -1e-14 and res.summary["phi_max"] <= 1 + 1e-14
 
 
 @pytest.mark.parametrize("alpha", [0.0, 0.5])

@@ -73,7 +73,7 @@ def test_steady_mode_converges_to_exact(inflow, alpha, k):
         case = make_case(inflow, alpha, k, nz)
         res = run_steady(case, write=False, quiet=True)  # graded psi mesh
         assert res.summary["mass_balance"] < 1e-12
-        assert res.summary["phi_min"] >= -1e-12 and res.summary["phi_max"] <= 1 + 1e-12
+        assert res.summary["phi_min"] >= -1e-14 and res.summary["phi_max"] <= 1 + 1e-14
         errs.append(l1_error(case, res))
     orders = observed_orders([1 / 10, 1 / 20, 1 / 40], errs)
     overall = np.log(errs[0] / errs[-1]) / np.log(4.0)

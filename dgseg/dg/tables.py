@@ -94,6 +94,20 @@ def legendre1(x: Array) -> Array:
     return 2.0 * x - 1.0
 
 
+def exact_coefficients(c: Array) -> Array:
+    """Snap coefficients that are integers in exact arithmetic to those integers.
+
+    The hierarchical basis represents 1 and the Legendre polynomial 2X - 1 with coefficients
+    in {-1, 0, 1} (vertex functions only).  The L2 projection gives them to 1e-13 at p = 3 (the
+    mass matrix is ill-conditioned there), and ``one . mean`` then misses 1 by 2e-14, which the
+    limiters turn into a species-1 mass defect (4e-12 relative on a p = 3 section of the
+    stability matrix).  Snapped, ``one . mean = 1`` to round-off.
+    """
+    r = np.round(c)
+    assert np.max(np.abs(c - r)) < 1e-9, "coefficients expected to be integers"
+    return r
+
+
 def cfl_coefficient(p: int) -> float:
     """Stable ``dt * sum(a_d / h_d)`` for degree p with SSP-RK and the bounds limiter.
 
@@ -145,8 +159,8 @@ def tables_1d(p: int) -> Tables1D:
     Vc = eval_basis(_line_element, p, Xc[None, :])[0]
     mean = wq @ V
     slope = 3.0 * (wq * legendre1(Xq)) @ V
-    one = Minv @ (V.T @ wq)
-    lin = Minv @ (V.T @ (wq * legendre1(Xq)))
+    one = exact_coefficients(Minv @ (V.T @ wq))
+    lin = exact_coefficients(Minv @ (V.T @ (wq * legendre1(Xq))))
     return Tables1D(
         p=p,
         nb=V.shape[1],
@@ -237,7 +251,7 @@ def tables_2d(p: int) -> Tables2D:
         mean=mean,
         slope_x=3.0 * (wq * legendre1(Xq)) @ V,
         slope_z=3.0 * (wq * legendre1(Zq)) @ V,
-        one=Minv @ (V.T @ wq),
-        lin_x=Minv @ (V.T @ (wq * legendre1(Xq))),
-        lin_z=Minv @ (V.T @ (wq * legendre1(Zq))),
+        one=exact_coefficients(Minv @ (V.T @ wq)),
+        lin_x=exact_coefficients(Minv @ (V.T @ (wq * legendre1(Xq)))),
+        lin_z=exact_coefficients(Minv @ (V.T @ (wq * legendre1(Zq)))),
     )
