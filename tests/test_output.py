@@ -26,7 +26,15 @@ REQUIRED_JSON = {
     "mass_balance",
     "steady",
 }
-PARAVIEW_CHECK = Path(__file__).parents[2] / "shared" / "tools" / "paraview_check.py"
+# shared/ sits beside the repository (in CI too); the check is ParaView's own XDMF reader
+PARAVIEW_CHECK = next(
+    (
+        d / "shared" / "tools" / "paraview_check.py"
+        for d in Path(__file__).resolve().parents
+        if (d / "shared" / "tools" / "paraview_check.py").exists()
+    ),
+    None,
+)
 
 
 @pytest.fixture(scope="module")
@@ -90,6 +98,7 @@ def test_column_output_lines(tmp_path):
 
 
 @pytest.mark.skipif(shutil.which("pvpython") is None, reason="ParaView (pvpython) not installed")
+@pytest.mark.skipif(PARAVIEW_CHECK is None, reason="shared/tools/paraview_check.py not found")
 def test_paraview_reads_it(xz_run):
     out, _ = xz_run
     proc = subprocess.run(
