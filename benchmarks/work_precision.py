@@ -34,6 +34,7 @@ import copy
 import json
 import math
 import pathlib
+import sys
 import time
 
 import _common as C  # noqa: I001  (pins BLAS threads before numpy is imported)
@@ -48,17 +49,14 @@ from dgseg.solve import build_semidiscretisation, make_limiter, project_initial
 TARGETS = (1e-2, 1e-3, 1e-4)
 FIG2A = C.ROOT / "cases" / "fig2a-homogeneous-simple-shear.toml"
 
-COLUMN = {
-    "name": "column",
-    "scene": "z",
-    "mixture": {"flux": "tunuguntla", "size_ratio": 2.0, "density_ratio": 1.0, "a": 1.0},
-    "flow": {"S": 1.0},
-    "initial": {"kind": "uniform", "phi": 0.5},
-    "mesh": {"nz": 50},
-    "solver": {"order": 1, "limiter": "tvb", "cfl": 0.9, "integrator": "ssprk3"},
-    "time": {"end": 1.0},
-    "output": {"every": 1.0},
-}
+# the problems are the tests' own (tests/conftest.py, tests/test_dg_smooth.py): one definition
+sys.path.insert(0, str(C.ROOT / "tests"))
+from conftest import COLUMN  # noqa: E402
+from test_dg_smooth import T_END as T_SM  # noqa: E402
+from test_dg_smooth import K as K_SM  # noqa: E402
+from test_dg_smooth import S as S_SM  # noqa: E402
+from test_dg_smooth import exact as smooth_exact  # noqa: E402
+from test_dg_smooth import phi_initial as phi_smooth0  # noqa: E402
 
 
 def column_case(nz, p, **solver) -> dgseg.Case:
@@ -70,32 +68,6 @@ def column_case(nz, p, **solver) -> dgseg.Case:
 
 
 # ---------------------------------------------------------------------------- smooth problem
-S_SM, K_SM, T_SM = 1.0, 2.0, 0.15
-
-
-def sigma(x):
-    x = np.clip(x, 0.0, 1.0)
-    with np.errstate(divide="ignore", over="ignore"):
-        f = np.where(x > 0, np.exp(-1.0 / np.where(x > 0, x, 1.0)), 0.0)
-        g = np.where(x < 1, np.exp(-1.0 / np.where(x < 1, 1.0 - x, 1.0)), 0.0)
-    return f / (f + g)
-
-
-def phi_smooth0(z):
-    return sigma((np.asarray(z) - 0.3) / 0.4)
-
-
-def smooth_exact(z, t=T_SM):
-    """Characteristics ``z = xi + t c(phi0(xi))``, ``c = -S F'``, solved for xi by bisection."""
-    flux = SegregationFlux(K_SM)
-    lo = np.full_like(z, -1.0)
-    hi = np.full_like(z, 2.0)
-    for _ in range(80):
-        mid = 0.5 * (lo + hi)
-        zz = mid - t * S_SM * flux.dF(phi_smooth0(mid))
-        lo = np.where(zz < z, mid, lo)
-        hi = np.where(zz >= z, mid, hi)
-    return phi_smooth0(0.5 * (lo + hi))
 
 
 def l1_column(semi, U, exact_of_z, npts=16) -> float:
