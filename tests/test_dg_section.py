@@ -79,16 +79,18 @@ def test_steady_shocks_on_exact_lines(alpha):
 
 @pytest.mark.parametrize("alpha", [0.0, 0.5])
 def test_steady_l1_error_falls_under_refinement(alpha):
-    """L1 error of the steady state on 14x10, 28x20, 56x40: decreasing, observed order > 0.6."""
+    """L1 error of the steady state on 14x10, 28x20, 56x40: decreasing, observed order > 0.6,
+    below 0.02 on 56x40 (measured 0.0107 for alpha = 0 and 0.0130 for alpha = 0.5; the shocks,
+    smeared over about one element, cost about h x jump x shock length ~ 0.02 x 0.5 x 2.5)."""
     meshes = [(14, 10), (28, 20), (56, 40)]
     errs = []
     for nx, nz in meshes:
         case, res = steady(alpha, nx, nz)
         errs.append(l1_error(case, res))
     orders = observed_orders([1 / nz for _, nz in meshes], errs)
-    print(alpha, errs, orders)
     assert np.all(np.diff(errs) < 0)
     assert orders.min() > 0.6, orders
+    assert errs[-1] < 0.02, errs
 
 
 def graded_steady(nx, nz, k_size=1.26):
