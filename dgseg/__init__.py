@@ -8,6 +8,6 @@ __version__ = "0.1.0"
 
 from .case import Case  # noqa: E402
 from .errors import CaseError  # noqa: E402
-from .solve import Result, run  # noqa: E402
+from .solve import Result, run, run_case  # noqa: E402
 
-__all__ = ["Case", "CaseError", "Result", "run", "__version__"]
+__all__ = ["Case", "CaseError", "Result", "run", "run_case", "__version__"]

@@ -82,29 +82,18 @@ def _summary_line(summary: dict) -> str:
 def cmd_run(args: argparse.Namespace) -> int:
     """``dgseg run``: validate, then dispatch on the case's kind."""
     from .case import Case
+    from .solve import run_case
 
     case = Case.from_toml(args.case)
     outdir = Path(args.outdir)
-    if case.kind in ("dpm", "sweep"):
-        from . import dpm
-
-        doc = case.data["_input"]
-        if case.kind == "dpm":
-            summary = dpm.run_dpm_case(doc, outdir, force=args.force, quiet=args.quiet)
-        else:
-            summary = dpm.run_sweep_case(
-                doc, outdir, force=args.force, quiet=args.quiet, scheduler=args.scheduler
-            )
-    elif case.kind == "exact":
-        from .exact_run import run_exact
-
-        summary = run_exact(case, outdir, force=args.force).summary
-    else:
-        from .solve import run
-
-        summary = run(
-            case, outdir, force=args.force, quiet=args.quiet, restart=args.restart
-        ).summary
+    summary = run_case(
+        case,
+        outdir,
+        force=args.force,
+        quiet=args.quiet,
+        restart=args.restart,
+        scheduler=args.scheduler,
+    ).summary
     if not args.quiet:
         print(f"dgseg: {case.name}: " + _summary_line(summary))
         print(f"dgseg: wrote {outdir / case.name}.{{xdmf,h5,json}}")

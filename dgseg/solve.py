@@ -485,6 +485,48 @@ def machine_info() -> dict[str, Any]:
     }
 
 
+@dataclass
+class Summary:
+    """What a run of another kind gives back: its JSON summary and output paths."""
+
+    summary: dict[str, Any]
+    paths: dict[str, Path] = field(default_factory=dict)
+
+
+def run_case(
+    case: Case,
+    outdir: str | os.PathLike = "out",
+    *,
+    force: bool = False,
+    quiet: bool = False,
+    restart: bool = False,
+    scheduler: str | None = None,
+) -> Result | Summary:
+    """Run a case of any kind, as ``dgseg run`` does: DG (:func:`run`), exact, DEM or sweep.
+
+    Every result has ``.summary`` (the JSON document written next to the outputs).
+    """
+    outdir = Path(outdir)
+    if restart and case.kind != "dg":
+        raise CaseError("--restart", case.kind, "only for kind = 'dg' cases")
+    if scheduler is not None and case.kind != "sweep":
+        raise CaseError("--scheduler", scheduler, "only for kind = 'sweep' cases")
+    if case.kind == "exact":
+        from .exact_run import run_exact
+
+        return run_exact(case, outdir, force=force)
+    if case.kind in ("dpm", "sweep"):
+        from . import dpm
+
+        doc = case.data["_input"]
+        if case.kind == "dpm":
+            return Summary(dpm.run_dpm_case(doc, outdir, force=force, quiet=quiet))
+        return Summary(
+            dpm.run_sweep_case(doc, outdir, force=force, quiet=quiet, scheduler=scheduler)
+        )
+    return run(case, outdir, force=force, quiet=quiet, restart=restart)
+
+
 def run(
     case: Case,
     outdir: str | os.PathLike = "out",

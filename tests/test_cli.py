@@ -74,3 +74,12 @@ def test_help_explains_itself(capsys):
     out = capsys.readouterr().out
     for word in ("--outdir", "--force", "--quiet", "--restart", "case file"):
         assert word in out
+
+
+def test_flags_that_do_not_fit_the_kind_are_refused(tmp_path, capsys):
+    fig1 = Path(__file__).parents[1] / "cases" / "fig1-shock-lines.toml"
+    assert main(["run", str(fig1), "-o", str(tmp_path), "--restart", "--quiet"]) == 2
+    assert "--restart" in capsys.readouterr().err
+    assert main(["run", str(fig1), "-o", str(tmp_path), "--scheduler", "x:1", "--quiet"]) == 2
+    assert "--scheduler" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
