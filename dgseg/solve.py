@@ -363,10 +363,11 @@ class SteadyStateCallback(Callback):
 class ProgressCallback(Callback):
     """Print simulated time, steps, wall time and the estimated time left every few seconds."""
 
-    def __init__(self, t_end: float, interval: float = 2.0, stream=None):
+    def __init__(self, t_end: float, interval: float = 2.0, stream=None, may_stop_early=False):
         import sys
 
         self.t_end = t_end
+        self.bound = "<=" if may_stop_early else "~"  # a steady-state stop can come sooner
         self.interval = interval
         self.stream = stream or sys.stderr
         self.last = 0.0
@@ -383,7 +384,7 @@ class ProgressCallback(Callback):
             eta = state.wall * (1.0 - frac) / frac if frac > 0 else math.inf
             print(
                 f"  t = {state.t:.4g} / {self.t_end:.4g} ({100 * frac:.0f}%)  steps {state.step}"
-                f"  wall {state.wall:.1f} s  left ~{eta:.0f} s",
+                f"  wall {state.wall:.1f} s  left {self.bound}{eta:.0f} s",
                 file=self.stream,
                 flush=True,
             )
@@ -616,7 +617,7 @@ def run(
     callbacks.append(steady_cb)
     callbacks.insert(0, BalanceCallback(semi, mass0, inflow_before))
     if not quiet:
-        callbacks.append(ProgressCallback(case.time.end))
+        callbacks.append(ProgressCallback(case.time.end, may_stop_early=case.time.steady_tol > 0.0))
     limiter = make_limiter(case, semi)
     status = "completed"
     final: State | None = None

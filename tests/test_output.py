@@ -151,3 +151,26 @@ def test_compare_exact_reports_errors_that_fall_with_h():
         assert 0.0 < s["l1_error"] <= s["max_error"]
         errs.append(s["l1_error"])
     assert 1.6 < errs[0] / errs[1] < 2.6
+
+
+def test_progress_lines_name_time_steps_wall_and_time_left():
+    import io
+
+    from dgseg.dg.timestepping import integrate
+    from dgseg.solve import (
+        ProgressCallback,
+        build_semidiscretisation,
+        initial_profile,
+        make_limiter,
+        project_initial,
+    )
+
+    case = column_case(mesh__nz=10, time__end=0.2)
+    semi = build_semidiscretisation(case)
+    out = io.StringIO()
+    cb = ProgressCallback(0.2, interval=0.0, stream=out, may_stop_early=True)
+    U0 = project_initial(semi, initial_profile(case))
+    integrate(U0, 0.0, 0.2, semi.stable_dt(), semi.rhs, make_limiter(case, semi), "ssprk3", [cb])
+    last = out.getvalue().strip().splitlines()[-1]
+    for word in ("t = 0.2 / 0.2 (100%)", "steps", "wall", "left <="):
+        assert word in last, last
