@@ -438,6 +438,19 @@ def _ratio(new, old):
     return min(max(r, 0.0), 1.0)
 
 
+@numba.njit(cache=True, fastmath=_FM, inline="always")
+def _differences(mc, lo, hi, has_lo, has_hi):
+    """Forward and backward differences of cell means at one cell (``limiters._differences``):
+    a missing neighbour reuses the other difference; with neither, both are 0."""
+    dp = hi - mc if has_hi else 0.0
+    dm = mc - lo if has_lo else 0.0
+    if not has_hi:
+        dp = dm
+    if not has_lo:
+        dm = dp
+    return dp, dm
+
+
 @_pjit
 def tvb_1d_kernel(U, mean, slope, one, lin, Mh2, m):
     """TVB minmod of the column (see ``limiters.tvb_limiter_1d``), in place; count.
@@ -455,11 +468,9 @@ def tvb_1d_kernel(U, mean, slope, one, lin, Mh2, m):
         s = 0.0
         for b in range(nb):
             s += slope[b] * U[j, b]
-        dp = 0.0
-        dm = 0.0
-        if nz > 1:
-            dp = m[j + 1] - m[j] if j < nz - 1 else m[j] - m[j - 1]
-            dm = m[j] - m[j - 1] if j > 0 else m[j + 1] - m[j]
+        dp, dm = _differences(
+            m[j], m[j - 1] if j > 0 else 0.0, m[j + 1] if j < nz - 1 else 0.0, j > 0, j < nz - 1
+        )
         sn = _minmod_tvb(s, dp, dm, Mh2)
         if sn != s:
             th = _ratio(sn, s)
@@ -491,14 +502,12 @@ def tvb_2d_kernel(U, mean, slope_x, slope_z, one, lin_x, lin_z, Mh2x, Mh2z, infl
                 sx += slope_x[b] * u
                 sz += slope_z[b] * u
             mij = m[j, i]
-            # x: the inflow mean is the neighbour before the first column
-            dmx = mij - (inflow_means[j] if i == 0 else m[j, i - 1])
-            dpx = m[j, i + 1] - mij if i < nx - 1 else dmx
-            dpz = 0.0
-            dmz = 0.0
-            if nz > 1:
-                dpz = m[j + 1, i] - mij if j < nz - 1 else mij - m[j - 1, i]
-                dmz = mij - m[j - 1, i] if j > 0 else m[j + 1, i] - mij
+            left = inflow_means[j] if i == 0 else m[j, i - 1]  # the inflow data before column 0
+            right = m[j, i + 1] if i < nx - 1 else 0.0
+            dpx, dmx = _differences(mij, left, right, True, i < nx - 1)
+            below = m[j - 1, i] if j > 0 else 0.0
+            above = m[j + 1, i] if j < nz - 1 else 0.0
+            dpz, dmz = _differences(mij, below, above, j > 0, j < nz - 1)
             sxn = _minmod_tvb(sx, dpx, dmx, Mh2x)
             szn = _minmod_tvb(sz, dpz, dmz, Mh2z)
             if sxn != sx or szn != sz:
@@ -545,11 +554,9 @@ def venkat_1d_kernel(U, mean, slope, one, eps2, m):
         s = 0.0
         for b in range(nb):
             s += slope[b] * U[j, b]
-        dp = 0.0
-        dm = 0.0
-        if nz > 1:
-            dp = m[j + 1] - m[j] if j < nz - 1 else m[j] - m[j - 1]
-            dm = m[j] - m[j - 1] if j > 0 else m[j + 1] - m[j]
+        dp, dm = _differences(
+            m[j], m[j - 1] if j > 0 else 0.0, m[j + 1] if j < nz - 1 else 0.0, j > 0, j < nz - 1
+        )
         f = _venkat(s, dp, dm, eps2)
         mj = m[j]
         for b in range(nb):
@@ -580,13 +587,12 @@ def venkat_2d_kernel(U, mean, slope_x, slope_z, one, lin_x, lin_z, eps2x, eps2z,
                 sx += slope_x[b] * u
                 sz += slope_z[b] * u
             mij = m[j, i]
-            dmx = mij - (inflow_means[j] if i == 0 else m[j, i - 1])
-            dpx = m[j, i + 1] - mij if i < nx - 1 else dmx
-            dpz = 0.0
-            dmz = 0.0
-            if nz > 1:
-                dpz = m[j + 1, i] - mij if j < nz - 1 else mij - m[j - 1, i]
-                dmz = mij - m[j - 1, i] if j > 0 else m[j + 1, i] - mij
+            left = inflow_means[j] if i == 0 else m[j, i - 1]  # the inflow data before column 0
+            right = m[j, i + 1] if i < nx - 1 else 0.0
+            dpx, dmx = _differences(mij, left, right, True, i < nx - 1)
+            below = m[j - 1, i] if j > 0 else 0.0
+            above = m[j + 1, i] if j < nz - 1 else 0.0
+            dpz, dmz = _differences(mij, below, above, j > 0, j < nz - 1)
             fx = _venkat(sx, dpx, dmx, eps2x)
             fz = _venkat(sz, dpz, dmz, eps2z)
             th = min(fx, fz)
