@@ -74,12 +74,11 @@ def _json_lines(lines: dict[str, Array]) -> dict[str, list]:
 
 def sample_points(semi, n: int = 6) -> tuple[Array | None, Array, float]:
     """n (x n) midpoints per element and the weight of each (for L1 norms of any field)."""
-    s = (np.arange(n) + 0.5) / n
-    if not hasattr(semi, "nx"):
-        z = (semi.z0[:, None] + semi.h * s).ravel()
+    from .solve import Column1D, midpoint_grid
+
+    x, z = midpoint_grid(semi, n)
+    if isinstance(semi, Column1D):
         return None, z, semi.h / n
-    x = (semi.x0[:, None] + semi.hx * s).ravel()
-    z = (semi.z0[:, None] + semi.hz * s).ravel()
     X, Z = np.meshgrid(x, z)
     return X, Z, semi.hx * semi.hz / n**2
 

@@ -40,14 +40,11 @@ def _pick(times: Array, wanted: list[float]) -> list[int]:
     return sorted(set(idx))
 
 
-def sampling_grid(semi, per_element: int) -> tuple[Array, Array]:
+def sampling_grid(semi, per_element: int) -> tuple[Array | None, Array]:
     """Cell centres of a grid with ``per_element`` cells per element edge (1-D x, z arrays)."""
-    s = (np.arange(per_element) + 0.5) / per_element
-    z = (semi.z0[:, None] + semi.hz * s).ravel() if hasattr(semi, "hz") else None
-    x = (semi.x0[:, None] + semi.hx * s).ravel() if hasattr(semi, "hx") else None
-    if z is None:
-        z = (semi.z0[:, None] + semi.h * s).ravel()
-    return x, z
+    from .solve import midpoint_grid
+
+    return midpoint_grid(semi, per_element)
 
 
 def plot_case(case: Case, outdir: str | Path = "out") -> list[dict[str, Any]]:

@@ -432,6 +432,14 @@ def evaluate(semi: Column1D | Section2D, U: Array, x: Array | None, z: Array) ->
     return np.einsum("pb,pb->p", V, U[j.ravel(), i.ravel()]).reshape(x.shape)
 
 
+def midpoint_grid(semi: Column1D | Section2D, n: int) -> tuple[Array | None, Array]:
+    """Midpoints of n sub-cells per element edge, as 1-D arrays x (None for scene z) and z."""
+    s = (np.arange(n) + 0.5) / n
+    if isinstance(semi, Column1D):
+        return None, (semi.z0[:, None] + semi.h * s).ravel()
+    return (semi.x0[:, None] + semi.hx * s).ravel(), (semi.z0[:, None] + semi.hz * s).ravel()
+
+
 def phi_range(semi: Column1D | Section2D, U: Array) -> tuple[float, float]:
     """Min and max of phi over the check points (quadrature and face points) of all elements."""
     vals = U @ semi.tables.Vc.T
