@@ -135,37 +135,41 @@ def eval_basis_2d(p: int, X: Array, Z: Array) -> Array:
     return eval_basis(_quad_element, p, np.vstack([X, Z]))[0]
 
 
-def make_limiter(case: Case, semi: Column1D | Section2D):
-    """The stage limiter named by ``solver.limiter`` (see ``dg/limiters.py``)."""
-    t = semi.tables
+def line_limiter(case: Case, t, h: float):
+    """The stage limiter of ``solver.limiter`` on a line mesh of element size ``h``, followed
+    by the bounds limiter (the column, and the psi mesh of the steady mode)."""
     kind = case.solver.limiter
-    M = case.solver.tvb_M
     if kind == "none":
         return lambda U: 0
     if kind == "bounds":
         return lambda U: bounds_limiter(U, t)
-    if kind == "venkat":
-        from .dg.smooth_limiter import venkat_limiter_1d, venkat_limiter_2d
+    if kind == "tvb":
+        M = case.solver.tvb_M
+        return lambda U: tvb_limiter_1d(U, t, h, M) + bounds_limiter(U, t)
+    from .dg.smooth_limiter import venkat_limiter_1d
 
-        K = case.solver.venkat_K
-        if isinstance(semi, Column1D):
-            return lambda U: venkat_limiter_1d(U, t, semi.h, K) + bounds_limiter(U, t)
-        means = (semi.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
-        return lambda U: venkat_limiter_2d(U, t, semi.hx, semi.hz, K, means) + bounds_limiter(U, t)
+    K = case.solver.venkat_K
+    return lambda U: venkat_limiter_1d(U, t, h, K) + bounds_limiter(U, t)
+
+
+def make_limiter(case: Case, semi: Column1D | Section2D):
+    """The stage limiter named by ``solver.limiter`` (see ``dg/limiters.py``)."""
     if isinstance(semi, Column1D):
+        return line_limiter(case, semi.tables, semi.h)
+    t = semi.tables
+    kind = case.solver.limiter
+    if kind == "none":
+        return lambda U: 0
+    if kind == "bounds":
+        return lambda U: bounds_limiter(U, t)
+    means = (semi.ghost_west[:, 0, :] * t.wf).sum(axis=-1)  # the inflow as x-neighbour
+    if kind == "tvb":
+        M = case.solver.tvb_M
+        return lambda U: tvb_limiter_2d(U, t, semi.hx, semi.hz, M, means) + bounds_limiter(U, t)
+    from .dg.smooth_limiter import venkat_limiter_2d
 
-        def limit(U: Array) -> int:
-            n = tvb_limiter_1d(U, t, semi.h, M)
-            return n + bounds_limiter(U, t)
-
-        return limit
-    inflow_means = (semi.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
-
-    def limit2(U: Array) -> int:
-        n = tvb_limiter_2d(U, t, semi.hx, semi.hz, M, inflow_means)
-        return n + bounds_limiter(U, t)
-
-    return limit2
+    K = case.solver.venkat_K
+    return lambda U: venkat_limiter_2d(U, t, semi.hx, semi.hz, K, means) + bounds_limiter(U, t)
 
 
 def output_aligned_step(dt_max: float, every: float) -> float:

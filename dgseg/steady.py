@@ -41,7 +41,7 @@ import numpy as np
 
 from . import __version__
 from .case import Case
-from .dg.limiters import bounds_limiter, tvb_limiter_1d
+from .dg.limiters import bounds_limiter
 from .dg.marching import PsiMarch1D, graded_faces, mapped_faces, uniform_faces
 from .dg.semidiscretisation import Section2D
 from .dg.tables import _quad_element, eval_basis, gauss, tables_1d
@@ -166,22 +166,9 @@ def march_limiter(case: Case, march: PsiMarch1D):
     on the mapped mesh, where neighbouring means differ as much as in the 2-D solver's z
     direction, and the element length on the uniform one.
     """
-    t = march.tables
-    kind = case.solver.limiter
-    h = 1.0 / march.n
-    if kind == "none":
-        return lambda U: 0
-    if kind == "bounds":
-        return lambda U: bounds_limiter(U, t)
-    if kind == "tvb":
-        M = case.solver.tvb_M
-        return lambda U: tvb_limiter_1d(U, t, h, M) + bounds_limiter(U, t)
-    if kind == "venkat":
-        from .dg.smooth_limiter import venkat_limiter_1d
+    from .solve import line_limiter
 
-        K = case.solver.venkat_K
-        return lambda U: venkat_limiter_1d(U, t, h, K) + bounds_limiter(U, t)
-    raise CaseError("solver.limiter", kind, "not available in steady mode")
+    return line_limiter(case, march.tables, 1.0 / march.n)
 
 
 def _admissible(march: PsiMarch1D, limiter: str):
