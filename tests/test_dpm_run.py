@@ -323,3 +323,20 @@ def test_extreme_ratios_are_stable_at_the_default_dt(s, r, tmp_path):
     with h5py.File(tmp_path / "x.h5") as f:
         assert np.all(np.isfinite(f["kinetic_energy"][()]))
         assert f["kinetic_energy"][-1] < 5.0  # settled into a flow, not heated up
+
+
+def test_snapshot_rows_follow_particles(tiny):
+    """List rebuilds renumber the particles in memory (cell order); the snapshots are written
+    in input order, so row k is the same particle in every snapshot: same species and radius,
+    and it moves by no more than free fall allows (g t^2 / 2 + skin, 0.25 time units apart)."""
+    out, res = tiny
+    assert res["neighbour_rebuilds"] >= 2  # renumbered after the first snapshot
+    with h5py.File(out / "tiny.h5") as f:
+        snaps = [f[f"snapshots/{k:05d}"] for k in range(3)]
+        for a, b in zip(snaps[:-1], snaps[1:], strict=True):
+            assert np.array_equal(a["species"][()], b["species"][()])
+            assert np.array_equal(a["radius"][()], b["radius"][()])
+            d = b["position"][()] - a["position"][()]
+            for axis, length in ((0, SMALL["box"][0]), (1, SMALL["box"][1])):
+                d[:, axis] -= length * np.rint(d[:, axis] / length)
+            assert np.abs(d).max() < 0.5 * 0.25**2 + 0.2

@@ -231,4 +231,5 @@ def build_chute(
         skin=skin,
         threads=threads,
         overlap_limit=overlap_limit,
+        sort_by_cell=True,  # locality, and thread chunks that are slabs of the box
     )

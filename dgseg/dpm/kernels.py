@@ -10,23 +10,32 @@ The neighbour list is a half Verlet list in CSR form (``nb_start``, ``nb_j``): f
 linked-cell grid when some particle has moved more than ``skin / 2`` since the last build. Each list
 entry carries the tangential spring of that pair (``nb_hist``), carried over on rebuilds.
 
-Work is split into ``nth`` chunks (``prange`` over chunks); every chunk accumulates forces in its
-own slab of ``fbuf``/``tbuf`` so there are no races and the result does not depend on timing (the
-reduction order is fixed), and the same code runs serially with one chunk.
+Work is split into ``nth`` chunks; every chunk accumulates forces in its own slab of
+``fbuf``/``tbuf`` so there are no races and the result does not depend on timing (the reduction
+order is fixed). The time loop ``steps`` is written once: ``advance`` runs it on one thread doing
+every chunk in turn, ``advance_team`` on a team of one thread per chunk that stays inside one
+parallel region for all the steps and meets at spin barriers (``sync.py``), because launching a
+numba parallel region costs about as much as a whole step of a 2000-particle chute on two cores.
+With ``sort`` the list rebuild renumbers the flowing particles in cell order, slab by slab along
+x, so each chunk is a slab of the box and the threads share only the particles near two faces.
 """
 
 from __future__ import annotations
 
 import os
 
-# Every step crosses two parallel regions. With OpenMP's default spin-waiting, a second thread
-# on a core shared with other jobs costs a scheduler time slice per region (measured here: 2
-# threads 35-600x slower than 1 under load 5 on 2 cores); passive waiting cut that to 4x. Set
-# before the OpenMP runtime starts; a value chosen by the user wins.
+# With OpenMP's default spin-waiting, an idle OpenMP thread keeps spinning after each parallel
+# region and, on a core shared with other jobs, steals a time slice from the thread doing the
+# work (measured here when a step still had two parallel regions: 2 threads 35-600x slower than 1
+# under load 5 on 2 cores; passive waiting cut that to 4x). The team waits at its own barriers,
+# which yield the core (sync.py). Set before the OpenMP runtime starts; a value chosen by the
+# user wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np  # noqa: E402
 from numba import njit, prange  # noqa: E402
+
+from .sync import barrier, team_start  # noqa: E402
 
 OK = 0
 NEED_CAPACITY = 1
@@ -39,27 +48,45 @@ MIN_CELL_LIMIT = 1_000_000
 
 
 @njit(cache=True)
+def _permute_vec3(a, old_of, buf):
+    """``a[:n] = a[old_of]`` for an (N, 3) array, ``n = old_of.size``."""
+    n = old_of.shape[0]
+    for k in range(n):
+        for d in range(3):
+            buf[k, d] = a[old_of[k], d]
+    for k in range(n):
+        for d in range(3):
+            a[k, d] = buf[k, d]
+
+
+@njit(cache=True)
+def _permute(a, old_of, buf):
+    """``a[:n] = a[old_of]`` for a 1-D array, ``n = old_of.size``."""
+    n = old_of.shape[0]
+    for k in range(n):
+        buf[k] = a[old_of[k]]
+    for k in range(n):
+        a[k] = buf[k]
+
+
+@njit(cache=True)
 def rebuild(
-    x,
-    rad,
-    nflow,
-    Lx,
-    Ly,
-    csize,
-    skin,
-    nb_start,
-    nb_j,
-    nb_hist,
-    tmp_start,
-    tmp_j,
-    tmp_hist,
-    xref,
-    chunk_f,
-):
+    x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident, nflow, Lx, Ly, csize, skin, sort,
+    nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, xref, chunk_f,
+):  # fmt: skip
     """Rebuild the half Verlet list with linked cells and carry tangential springs over.
 
-    Returns the number of pairs (> capacity: nothing changed, enlarge and call again) or -1 when
-    the cell grid would be absurdly large (a particle escaped upwards).
+    With ``sort``, the flowing particles are first renumbered in cell order, slab by slab
+    along x (then z, then y within a slab): neighbours then sit close in memory, and the
+    contiguous chunks of the threads become slabs of the box that touch only at their two faces,
+    so the threads hardly share cache lines (measured on the paper box: 2 threads 1.2x faster
+    than 1 unsorted, 1.75x sorted). Every per-particle array, ``ident`` (the particle's input
+    number) included, is permuted; the springs follow their pairs, with the sign flipped where
+    the renumbering swaps which particle of a pair comes first (the spring is the displacement
+    of the first relative to the second).
+
+    Returns the number of pairs (> capacity: nothing changed, not even the order; enlarge and
+    call again) or -1 when the cell grid would be absurdly large (a particle escaped upwards).
     """
     n_all = x.shape[0]
     zlo = x[0, 2]
@@ -95,6 +122,24 @@ def rebuild(
         c = pcell[p]
         clist[cursor[c]] = p
         cursor[c] += 1
+    # the new numbering of the flowing particles: a counting sort by (cx, cz, cy); base
+    # particles keep theirs. old_of[new] and new_of[old]; the identity without ``sort``
+    new_of = np.arange(n_all)
+    old_of = np.arange(nflow)
+    if sort:
+        kstart = np.zeros(ncell + 1, dtype=np.int64)
+        for p in range(nflow):
+            c = pcell[p]
+            key = ((c % ncx) * ncz + c // (ncx * ncy)) * ncy + (c // ncx) % ncy
+            kstart[key + 1] += 1
+        for k in range(ncell):
+            kstart[k + 1] += kstart[k]
+        for p in range(nflow):
+            c = pcell[p]
+            key = ((c % ncx) * ncz + c // (ncx * ncy)) * ncy + (c // ncx) % ncy
+            old_of[kstart[key]] = p
+            new_of[p] = kstart[key]
+            kstart[key] += 1
     # distinct neighbour-cell offsets per periodic direction (fewer than 3 cells: no repeats)
     offx = np.array([-1, 0, 1]) if ncx >= 3 else (np.array([0, 1]) if ncx == 2 else np.array([0]))
     offy = np.array([-1, 0, 1]) if ncy >= 3 else (np.array([0, 1]) if ncy == 2 else np.array([0]))
@@ -102,16 +147,17 @@ def rebuild(
     hLy = 0.5 * Ly
     cap = tmp_j.shape[0]
     n = 0
-    for i in range(nflow):
+    for i in range(nflow):  # new numbers; oi, oj old ones (the arrays are still in old order)
         tmp_start[i] = n
-        c = pcell[i]
+        oi = old_of[i]
+        c = pcell[oi]
         cx = c % ncx
         cy = (c // ncx) % ncy
         cz = c // (ncx * ncy)
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        ri = rad[i] + skin
+        xi0 = x[oi, 0]
+        xi1 = x[oi, 1]
+        xi2 = x[oi, 2]
+        ri = rad[oi] + skin
         for oz in range(-1, 2):
             ccz = cz + oz
             if ccz < 0 or ccz >= ncz:
@@ -122,37 +168,49 @@ def rebuild(
                     ccx = (cx + offx[ax]) % ncx
                     cc = (ccz * ncy + ccy) * ncx + ccx
                     for q in range(cstart[cc], cstart[cc + 1]):
-                        j = clist[q]
+                        oj = clist[q]
+                        j = new_of[oj]
                         if j <= i:
                             continue
-                        dx = xi0 - x[j, 0]
+                        dx = xi0 - x[oj, 0]
                         if dx > hLx:
                             dx -= Lx
                         elif dx < -hLx:
                             dx += Lx
-                        dy = xi1 - x[j, 1]
+                        dy = xi1 - x[oj, 1]
                         if dy > hLy:
                             dy -= Ly
                         elif dy < -hLy:
                             dy += Ly
-                        dz = xi2 - x[j, 2]
-                        rc = ri + rad[j]
+                        dz = xi2 - x[oj, 2]
+                        rc = ri + rad[oj]
                         if dx * dx + dy * dy + dz * dz < rc * rc:
                             if n < cap:
                                 tmp_j[n] = j
                                 tmp_hist[n, 0] = 0.0
                                 tmp_hist[n, 1] = 0.0
                                 tmp_hist[n, 2] = 0.0
-                                for kk in range(nb_start[i], nb_start[i + 1]):
-                                    if nb_j[kk] == j:
-                                        tmp_hist[n, 0] = nb_hist[kk, 0]
-                                        tmp_hist[n, 1] = nb_hist[kk, 1]
-                                        tmp_hist[n, 2] = nb_hist[kk, 2]
+                                # the old list holds the pair in the row of its lower old number
+                                row, other, sgn = (oi, oj, 1.0) if oi < oj else (oj, oi, -1.0)
+                                for kk in range(nb_start[row], nb_start[row + 1]):
+                                    if nb_j[kk] == other:
+                                        tmp_hist[n, 0] = sgn * nb_hist[kk, 0]
+                                        tmp_hist[n, 1] = sgn * nb_hist[kk, 1]
+                                        tmp_hist[n, 2] = sgn * nb_hist[kk, 2]
                                         break
                             n += 1
     tmp_start[nflow] = n
     if n > cap:
         return n
+    if sort:
+        buf = np.empty((nflow, 3))
+        for a in (x, v, w, f, tq, hw):
+            _permute_vec3(a, old_of, buf)
+        for b in (rad, mass, invm, invI):
+            _permute(b, old_of, buf[:, 0].copy())
+        ibuf = np.empty(nflow, dtype=np.int64)
+        _permute(sp, old_of, ibuf)
+        _permute(ident, old_of, ibuf)
     for i in range(nflow + 1):
         nb_start[i] = tmp_start[i]
     for k in range(n):
@@ -247,39 +305,40 @@ def _gather(i, f, tq, fbuf, tbuf, m, g):
     return fx, fy, fz, tx, ty, tz
 
 
-@njit(parallel=True, cache=True)
-def kick_drift(x, v, w, f, tq, invm, invI, xref, Lx, Ly, dt, pc, cmax, cwho):
-    """First half kick and drift; per chunk the largest squared displacement since the last
-    list build (``cmax``) and a particle with a non-finite position (``cwho``, -1 if none)."""
+@njit(cache=True)
+def kick_drift_chunk(c, x, v, w, f, tq, invm, invI, xref, Lx, Ly, dt, pc, dmax, dwho):
+    """First half kick and drift of chunk ``c`` (particles ``pc[c] .. pc[c+1]-1``); the largest
+    squared displacement since the last list build into ``dmax[c]`` and a particle with a
+    non-finite position into ``dwho[c]`` (-1 if none)."""
     hdt = 0.5 * dt
-    for c in prange(pc.shape[0] - 1):
-        dm = 0.0
-        bad = -1
-        for i in range(pc[c], pc[c + 1]):
-            _kick(
-                i,
-                v,
-                w,
-                f[i, 0],
-                f[i, 1],
-                f[i, 2],
-                tq[i, 0],
-                tq[i, 1],
-                tq[i, 2],
-                hdt * invm[i],
-                hdt * invI[i],
-            )
-            d2 = _drift(i, x, v, xref, Lx, Ly, dt)
-            if not d2 < 1e200:
-                bad = i
-            elif d2 > dm:
-                dm = d2
-        cmax[c] = dm
-        cwho[c] = bad
+    dm = 0.0
+    bad = -1
+    for i in range(pc[c], pc[c + 1]):
+        _kick(
+            i,
+            v,
+            w,
+            f[i, 0],
+            f[i, 1],
+            f[i, 2],
+            tq[i, 0],
+            tq[i, 1],
+            tq[i, 2],
+            hdt * invm[i],
+            hdt * invI[i],
+        )
+        d2 = _drift(i, x, v, xref, Lx, Ly, dt)
+        if not d2 < 1e200:
+            bad = i
+        elif d2 > dm:
+            dm = d2
+    dmax[c] = dm
+    dwho[c] = bad
 
 
-@njit(parallel=True, cache=True)
-def forces(
+@njit(cache=True)
+def forces_chunk(
+    c,
     x,
     v,
     w,
@@ -305,331 +364,353 @@ def forces(
     cmax,
     cwho,
 ):
-    """Contact forces and torques into the per-chunk slabs ``fbuf``/``tbuf`` (added to them), and
-    the tangential springs advanced by one step. ``cmax``/``cwho``: largest overlap relative to
-    the smaller diameter of the pair, and the flowing particle concerned."""
+    """Contact forces and torques of the particles ``chunk_f[c] .. chunk_f[c+1]-1`` and their
+    list rows into the slab ``fbuf[c]``/``tbuf[c]`` (added to it), and their tangential springs
+    advanced by one step. ``cmax[c]``/``cwho[c]``: largest overlap relative to the smaller
+    diameter of the pair, and the flowing particle concerned."""
     hLx = 0.5 * Lx
     hLy = 0.5 * Ly
-    for c in prange(chunk_f.shape[0] - 1):
-        ovm = 0.0
-        ovw = -1
-        for i in range(chunk_f[c], chunk_f[c + 1]):
-            xi0 = x[i, 0]
-            xi1 = x[i, 1]
-            xi2 = x[i, 2]
-            vi0 = v[i, 0]
-            vi1 = v[i, 1]
-            vi2 = v[i, 2]
-            wi0 = w[i, 0]
-            wi1 = w[i, 1]
-            wi2 = w[i, 2]
-            ri = rad[i]
-            si = sp[i]
-            fx = 0.0
-            fy = 0.0
-            fz = 0.0
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
-            for kk in range(nb_start[i], nb_start[i + 1]):
-                j = nb_j[kk]
-                dx = xi0 - x[j, 0]
-                if dx > hLx:
-                    dx -= Lx
-                elif dx < -hLx:
-                    dx += Lx
-                dy = xi1 - x[j, 1]
-                if dy > hLy:
-                    dy -= Ly
-                elif dy < -hLy:
-                    dy += Ly
-                dz = xi2 - x[j, 2]
-                rj = rad[j]
-                rs = ri + rj
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 >= rs * rs:
-                    nb_hist[kk, 0] = 0.0
-                    nb_hist[kk, 1] = 0.0
-                    nb_hist[kk, 2] = 0.0
-                    continue
-                d = np.sqrt(d2)
-                inv = 1.0 / d
-                nx = dx * inv
-                ny = dy * inv
-                nz = dz * inv
-                delta = rs - d
-                ai = ri - 0.5 * delta
-                aj = rj - 0.5 * delta
-                # relative velocity of the contact point (i relative to j)
-                sx = ai * wi0 + aj * w[j, 0]
-                sy = ai * wi1 + aj * w[j, 1]
-                sz = ai * wi2 + aj * w[j, 2]
-                vrx = vi0 - v[j, 0] - (sy * nz - sz * ny)
-                vry = vi1 - v[j, 1] - (sz * nx - sx * nz)
-                vrz = vi2 - v[j, 2] - (sx * ny - sy * nx)
-                vn = vrx * nx + vry * ny + vrz * nz
-                vtx = vrx - vn * nx
-                vty = vry - vn * ny
-                vtz = vrz - vn * nz
-                sj = sp[j]
-                fn = KN[si, sj] * delta - GN[si, sj] * vn
-                # tangential spring: keep it in the tangent plane, Coulomb limit, reset on slip
-                hx = nb_hist[kk, 0]
-                hy = nb_hist[kk, 1]
-                hz = nb_hist[kk, 2]
-                hn = hx * nx + hy * ny + hz * nz
-                hx -= hn * nx
-                hy -= hn * ny
-                hz -= hn * nz
-                kt = KT[si, sj]
-                gt = GT[si, sj]
-                ftx = -kt * hx - gt * vtx
-                fty = -kt * hy - gt * vty
-                ftz = -kt * hz - gt * vtz
-                ft2 = ftx * ftx + fty * fty + ftz * ftz
-                lim = mu * abs(fn)
-                if ft2 > lim * lim:
-                    sc = lim / np.sqrt(ft2)
-                    ftx *= sc
-                    fty *= sc
-                    ftz *= sc
-                    hx = -(ftx + gt * vtx) / kt
-                    hy = -(fty + gt * vty) / kt
-                    hz = -(ftz + gt * vtz) / kt
-                else:
-                    hx += vtx * dt
-                    hy += vty * dt
-                    hz += vtz * dt
-                nb_hist[kk, 0] = hx
-                nb_hist[kk, 1] = hy
-                nb_hist[kk, 2] = hz
-                Fx = fn * nx + ftx
-                Fy = fn * ny + fty
-                Fz = fn * nz + ftz
-                # n x f_t; torque on i is -a_i n x f_t, on j it is -a_j n x f_t
-                qx = ny * ftz - nz * fty
-                qy = nz * ftx - nx * ftz
-                qz = nx * fty - ny * ftx
-                fx += Fx
-                fy += Fy
-                fz += Fz
-                tx -= ai * qx
-                ty -= ai * qy
-                tz -= ai * qz
-                if j < nflow:
-                    fbuf[c, j, 0] -= Fx
-                    fbuf[c, j, 1] -= Fy
-                    fbuf[c, j, 2] -= Fz
-                    tbuf[c, j, 0] -= aj * qx
-                    tbuf[c, j, 1] -= aj * qy
-                    tbuf[c, j, 2] -= aj * qz
-                rel = delta / (2.0 * min(ri, rj))
-                if rel > ovm:
-                    ovm = rel
-                    ovw = i
-            # flat wall z = zwall with normal +z; contact point on the wall surface
-            dzw = xi2 - zwall
-            if dzw < ri:
-                delta = ri - dzw
-                a = dzw
-                vrx = vi0 - a * wi1
-                vry = vi1 + a * wi0
-                vn = vi2
-                fn = KN[si, 0] * delta - GN[si, 0] * vn
-                kt = KT[si, 0]
-                gt = GT[si, 0]
-                hx = hw[i, 0]
-                hy = hw[i, 1]
-                ftx = -kt * hx - gt * vrx
-                fty = -kt * hy - gt * vry
-                ft2 = ftx * ftx + fty * fty
-                lim = mu * abs(fn)
-                if ft2 > lim * lim:
-                    sc = lim / np.sqrt(ft2)
-                    ftx *= sc
-                    fty *= sc
-                    hx = -(ftx + gt * vrx) / kt
-                    hy = -(fty + gt * vry) / kt
-                else:
-                    hx += vrx * dt
-                    hy += vry * dt
-                hw[i, 0] = hx
-                hw[i, 1] = hy
-                fx += ftx
-                fy += fty
-                fz += fn
-                tx += a * fty
-                ty -= a * ftx
-                rel = delta / (2.0 * ri)
-                if rel > ovm:
-                    ovm = rel
-                    ovw = i
+    ovm = 0.0
+    ovw = -1
+    for i in range(chunk_f[c], chunk_f[c + 1]):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        vi0 = v[i, 0]
+        vi1 = v[i, 1]
+        vi2 = v[i, 2]
+        wi0 = w[i, 0]
+        wi1 = w[i, 1]
+        wi2 = w[i, 2]
+        ri = rad[i]
+        si = sp[i]
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for kk in range(nb_start[i], nb_start[i + 1]):
+            j = nb_j[kk]
+            dx = xi0 - x[j, 0]
+            if dx > hLx:
+                dx -= Lx
+            elif dx < -hLx:
+                dx += Lx
+            dy = xi1 - x[j, 1]
+            if dy > hLy:
+                dy -= Ly
+            elif dy < -hLy:
+                dy += Ly
+            dz = xi2 - x[j, 2]
+            rj = rad[j]
+            rs = ri + rj
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 >= rs * rs:
+                nb_hist[kk, 0] = 0.0
+                nb_hist[kk, 1] = 0.0
+                nb_hist[kk, 2] = 0.0
+                continue
+            d = np.sqrt(d2)
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+            nz = dz * inv
+            delta = rs - d
+            ai = ri - 0.5 * delta
+            aj = rj - 0.5 * delta
+            # relative velocity of the contact point (i relative to j)
+            sx = ai * wi0 + aj * w[j, 0]
+            sy = ai * wi1 + aj * w[j, 1]
+            sz = ai * wi2 + aj * w[j, 2]
+            vrx = vi0 - v[j, 0] - (sy * nz - sz * ny)
+            vry = vi1 - v[j, 1] - (sz * nx - sx * nz)
+            vrz = vi2 - v[j, 2] - (sx * ny - sy * nx)
+            vn = vrx * nx + vry * ny + vrz * nz
+            vtx = vrx - vn * nx
+            vty = vry - vn * ny
+            vtz = vrz - vn * nz
+            sj = sp[j]
+            fn = KN[si, sj] * delta - GN[si, sj] * vn
+            # tangential spring: keep it in the tangent plane, Coulomb limit, reset on slip
+            hx = nb_hist[kk, 0]
+            hy = nb_hist[kk, 1]
+            hz = nb_hist[kk, 2]
+            hn = hx * nx + hy * ny + hz * nz
+            hx -= hn * nx
+            hy -= hn * ny
+            hz -= hn * nz
+            kt = KT[si, sj]
+            gt = GT[si, sj]
+            ftx = -kt * hx - gt * vtx
+            fty = -kt * hy - gt * vty
+            ftz = -kt * hz - gt * vtz
+            ft2 = ftx * ftx + fty * fty + ftz * ftz
+            lim = mu * abs(fn)
+            if ft2 > lim * lim:
+                sc = lim / np.sqrt(ft2)
+                ftx *= sc
+                fty *= sc
+                ftz *= sc
+                hx = -(ftx + gt * vtx) / kt
+                hy = -(fty + gt * vty) / kt
+                hz = -(ftz + gt * vtz) / kt
             else:
-                hw[i, 0] = 0.0
-                hw[i, 1] = 0.0
-            fbuf[c, i, 0] += fx
-            fbuf[c, i, 1] += fy
-            fbuf[c, i, 2] += fz
-            tbuf[c, i, 0] += tx
-            tbuf[c, i, 1] += ty
-            tbuf[c, i, 2] += tz
-        cmax[c] = ovm
-        cwho[c] = ovw
+                hx += vtx * dt
+                hy += vty * dt
+                hz += vtz * dt
+            nb_hist[kk, 0] = hx
+            nb_hist[kk, 1] = hy
+            nb_hist[kk, 2] = hz
+            Fx = fn * nx + ftx
+            Fy = fn * ny + fty
+            Fz = fn * nz + ftz
+            # n x f_t; torque on i is -a_i n x f_t, on j it is -a_j n x f_t
+            qx = ny * ftz - nz * fty
+            qy = nz * ftx - nx * ftz
+            qz = nx * fty - ny * ftx
+            fx += Fx
+            fy += Fy
+            fz += Fz
+            tx -= ai * qx
+            ty -= ai * qy
+            tz -= ai * qz
+            if j < nflow:
+                fbuf[c, j, 0] -= Fx
+                fbuf[c, j, 1] -= Fy
+                fbuf[c, j, 2] -= Fz
+                tbuf[c, j, 0] -= aj * qx
+                tbuf[c, j, 1] -= aj * qy
+                tbuf[c, j, 2] -= aj * qz
+            rel = delta / (2.0 * min(ri, rj))
+            if rel > ovm:
+                ovm = rel
+                ovw = i
+        # flat wall z = zwall with normal +z; contact point on the wall surface
+        dzw = xi2 - zwall
+        if dzw < ri:
+            delta = ri - dzw
+            a = dzw
+            vrx = vi0 - a * wi1
+            vry = vi1 + a * wi0
+            vn = vi2
+            fn = KN[si, 0] * delta - GN[si, 0] * vn
+            kt = KT[si, 0]
+            gt = GT[si, 0]
+            hx = hw[i, 0]
+            hy = hw[i, 1]
+            ftx = -kt * hx - gt * vrx
+            fty = -kt * hy - gt * vry
+            ft2 = ftx * ftx + fty * fty
+            lim = mu * abs(fn)
+            if ft2 > lim * lim:
+                sc = lim / np.sqrt(ft2)
+                ftx *= sc
+                fty *= sc
+                hx = -(ftx + gt * vrx) / kt
+                hy = -(fty + gt * vry) / kt
+            else:
+                hx += vrx * dt
+                hy += vry * dt
+            hw[i, 0] = hx
+            hw[i, 1] = hy
+            fx += ftx
+            fy += fty
+            fz += fn
+            tx += a * fty
+            ty -= a * ftx
+            rel = delta / (2.0 * ri)
+            if rel > ovm:
+                ovm = rel
+                ovw = i
+        else:
+            hw[i, 0] = 0.0
+            hw[i, 1] = 0.0
+        fbuf[c, i, 0] += fx
+        fbuf[c, i, 1] += fy
+        fbuf[c, i, 2] += fz
+        tbuf[c, i, 0] += tx
+        tbuf[c, i, 1] += ty
+        tbuf[c, i, 2] += tz
+    cmax[c] = ovm
+    cwho[c] = ovw
 
 
-@njit(parallel=True, cache=True)
-def reduce_kick(f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, hdt):
-    """Sum the chunk slabs (and gravity) into ``f``/``tq``, clear the slabs, second half kick
-    (``hdt = 0`` only gathers the forces)."""
-    for c in prange(pc.shape[0] - 1):
-        for i in range(pc[c], pc[c + 1]):
-            fx, fy, fz, tx, ty, tz = _gather(i, f, tq, fbuf, tbuf, mass[i], g)
-            _kick(i, v, w, fx, fy, fz, tx, ty, tz, hdt * invm[i], hdt * invI[i])
+@njit(cache=True)
+def reduce_kick_chunk(c, f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, hdt):
+    """Sum the chunk slabs (and gravity) into ``f``/``tq`` for the particles of chunk ``c`` of
+    ``pc``, clear the slabs there, second half kick (``hdt = 0`` only gathers the forces)."""
+    for i in range(pc[c], pc[c + 1]):
+        fx, fy, fz, tx, ty, tz = _gather(i, f, tq, fbuf, tbuf, mass[i], g)
+        _kick(i, v, w, fx, fy, fz, tx, ty, tz, hdt * invm[i], hdt * invI[i])
 
 
-@njit(parallel=True, cache=True)
-def reduce_kick_drift(
-    f, tq, fbuf, tbuf, x, v, w, mass, invm, invI, g, xref, Lx, Ly, dt, pc, cmax, cwho
+@njit(cache=True)
+def reduce_kick_drift_chunk(
+    c, f, tq, fbuf, tbuf, x, v, w, mass, invm, invI, g, xref, Lx, Ly, dt, pc, dmax, dwho
 ):
-    """``reduce_kick`` of one step fused with ``kick_drift`` of the next: both half kicks use
-    the same force, so this is one kick of dt and a drift (leapfrog), in one parallel region."""
-    for c in prange(pc.shape[0] - 1):
+    """``reduce_kick_chunk`` of one step fused with ``kick_drift_chunk`` of the next: both half
+    kicks use the same force, so this is one kick of dt and a drift (leapfrog)."""
+    dm = 0.0
+    bad = -1
+    for i in range(pc[c], pc[c + 1]):
+        fx, fy, fz, tx, ty, tz = _gather(i, f, tq, fbuf, tbuf, mass[i], g)
+        _kick(i, v, w, fx, fy, fz, tx, ty, tz, dt * invm[i], dt * invI[i])
+        d2 = _drift(i, x, v, xref, Lx, Ly, dt)
+        if not d2 < 1e200:
+            bad = i
+        elif d2 > dm:
+            dm = d2
+    dmax[c] = dm
+    dwho[c] = bad
+
+
+@njit(cache=True)
+def forces_all(
+    x, v, w, rad, sp, nflow, Lx, Ly, zwall, KN, GN, KT, GT, mu, dt, nb_start, nb_j, nb_hist, hw,
+    fbuf, tbuf, chunk_f, cmax, cwho, f, tq, mass, invm, invI, g, pc, hdt,
+):  # fmt: skip
+    """Forces of every chunk, then their reduction and a half kick ``hdt`` (set-up and list
+    enlargement; the time loop is ``steps``)."""
+    for c in range(chunk_f.shape[0] - 1):
+        forces_chunk(
+            c, x, v, w, rad, sp, nflow, Lx, Ly, zwall, KN, GN, KT, GT, mu, dt, nb_start, nb_j,
+            nb_hist, hw, fbuf, tbuf, chunk_f, cmax, cwho,
+        )  # fmt: skip
+    for c in range(pc.shape[0] - 1):
+        reduce_kick_chunk(c, f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, hdt)
+
+
+@njit(cache=True)
+def steps(
+    t, team, nsteps, dt, x, v, w, f, tq, fbuf, tbuf, rad, sp, mass, invm, invI, nflow, g, Lx,
+    Ly, zwall, KN, GN, KT, GT, mu, skin, csize, nb_start, nb_j, nb_hist, tmp_start, tmp_j,
+    tmp_hist, hw, ident, sort, xref, chunk_f, pc, cmax, cwho, ov_limit, sync, istate, fstate,
+):  # fmt: skip
+    """Up to ``nsteps`` velocity-Verlet steps: the time loop, run by thread ``t`` of a team
+    (``team = True``: that thread does chunk ``t`` of every phase and meets the others at a
+    barrier between phases) or by one thread doing every chunk (``team = False``).
+
+    Per step: displacement check (and, by thread 0, a list rebuild), contact forces, then the
+    force reduction fused with the two half kicks around the step boundary and the next drift.
+    Both ways give the same numbers bit for bit for the same number of chunks. Every thread
+    takes the same decisions from the same shared data after a barrier, so all leave the loop
+    together. ``cmax``/``cwho`` row 0 is the displacement check, row 1 the overlap check (two
+    rows, so no thread overwrites what another is still reading). Thread 0 writes
+    ``istate = (status, steps_done, particle, rebuilds)`` and ``fstate[0]`` the largest relative
+    overlap; on ``NEED_CAPACITY`` step ``steps_done`` has been drifted but its forces are not
+    computed yet (see ``Simulation.advance``).
+    """
+    nch = chunk_f.shape[0] - 1
+    nth = nch if team else 1
+    lo = t if team else 0
+    hi = t + 1 if team else nch
+    dmax = cmax[0]
+    dwho = cwho[0]
+    ovc = cmax[1]
+    ovwho = cwho[1]
+    skin2 = (0.5 * skin) ** 2
+    rebuilds = 0
+    ovmax = 0.0
+    status = OK
+    done = nsteps
+    who = -1
+    if nsteps > 0:
+        for c in range(lo, hi):
+            kick_drift_chunk(c, x, v, w, f, tq, invm, invI, xref, Lx, Ly, dt, pc, dmax, dwho)
+        barrier(sync, nth)
+    for step in range(nsteps):
+        # here the positions of this step are drifted; dmax/dwho hold the displacement check
         dm = 0.0
-        bad = -1
-        for i in range(pc[c], pc[c + 1]):
-            fx, fy, fz, tx, ty, tz = _gather(i, f, tq, fbuf, tbuf, mass[i], g)
-            _kick(i, v, w, fx, fy, fz, tx, ty, tz, dt * invm[i], dt * invI[i])
-            d2 = _drift(i, x, v, xref, Lx, Ly, dt)
-            if not d2 < 1e200:
-                bad = i
-            elif d2 > dm:
-                dm = d2
-        cmax[c] = dm
-        cwho[c] = bad
+        for c in range(nch):
+            if dwho[c] >= 0 and who < 0:
+                who = dwho[c]
+            if dmax[c] > dm:
+                dm = dmax[c]
+        if who >= 0:
+            status, done = NONFINITE, step
+            break
+        if dm > skin2:
+            if t == 0:
+                istate[4] = rebuild(
+                    x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident, nflow, Lx, Ly, csize,
+                    skin, sort, nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, xref,
+                    chunk_f,
+                )  # fmt: skip
+            barrier(sync, nth)
+            n = istate[4]
+            if n < 0:
+                status, done = ESCAPED, step
+                break
+            if n > nb_j.shape[0]:
+                status, done, who = NEED_CAPACITY, step, n
+                break
+            rebuilds += 1
+        for c in range(lo, hi):
+            forces_chunk(
+                c, x, v, w, rad, sp, nflow, Lx, Ly, zwall, KN, GN, KT, GT, mu, dt, nb_start,
+                nb_j, nb_hist, hw, fbuf, tbuf, chunk_f, ovc, ovwho,
+            )  # fmt: skip
+        barrier(sync, nth)
+        for c in range(nch):
+            if ovc[c] > ovmax:
+                ovmax = ovc[c]
+                who = ovwho[c]
+        if ovmax > ov_limit or step == nsteps - 1:
+            for c in range(lo, hi):
+                reduce_kick_chunk(c, f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, 0.5 * dt)
+            if ovmax > ov_limit:
+                status, done = OVERLAP, step + 1
+                break
+            who = -1
+        else:
+            who = -1
+            for c in range(lo, hi):
+                reduce_kick_drift_chunk(
+                    c, f, tq, fbuf, tbuf, x, v, w, mass, invm, invI, g, xref, Lx, Ly, dt, pc,
+                    dmax, dwho,
+                )  # fmt: skip
+            barrier(sync, nth)
+    if t == 0:
+        istate[0] = status
+        istate[1] = done
+        istate[2] = who
+        istate[3] = rebuilds
+        fstate[0] = ovmax
 
 
 @njit(cache=True)
 def advance(
-    nsteps,
-    dt,
-    x,
-    v,
-    w,
-    f,
-    tq,
-    fbuf,
-    tbuf,
-    rad,
-    sp,
-    mass,
-    invm,
-    invI,
-    nflow,
-    g,
-    Lx,
-    Ly,
-    zwall,
-    KN,
-    GN,
-    KT,
-    GT,
-    mu,
-    skin,
-    csize,
-    nb_start,
-    nb_j,
-    nb_hist,
-    tmp_start,
-    tmp_j,
-    tmp_hist,
-    hw,
-    xref,
-    chunk_f,
-    pc,
-    cmax,
-    cwho,
-    ov_limit,
-):
-    """Up to ``nsteps`` velocity-Verlet steps, two parallel regions per step (forces; force
-    reduction with the kick and drift of the next step). Returns ``(status, steps_done, particle,
-    max_rel_overlap, rebuilds)``; on ``NEED_CAPACITY`` the step ``steps_done`` has been drifted
-    but its forces are not computed yet (see ``Simulation.advance``)."""
-    skin2 = (0.5 * skin) ** 2
-    rebuilds = 0
-    ovmax = 0.0
-    nb = cmax.shape[0]
-    if nsteps <= 0:
-        return OK, 0, -1, ovmax, rebuilds
-    kick_drift(x, v, w, f, tq, invm, invI, xref, Lx, Ly, dt, pc, cmax, cwho)
-    for step in range(nsteps):
-        # here the positions of this step are drifted; cmax/cwho hold the displacement check
-        dm = 0.0
-        for c in range(nb):
-            if cwho[c] >= 0:
-                return NONFINITE, step, cwho[c], ovmax, rebuilds
-            if cmax[c] > dm:
-                dm = cmax[c]
-        if dm > skin2:
-            n = rebuild(
-                x,
-                rad,
-                nflow,
-                Lx,
-                Ly,
-                csize,
-                skin,
-                nb_start,
-                nb_j,
-                nb_hist,
-                tmp_start,
-                tmp_j,
-                tmp_hist,
-                xref,
-                chunk_f,
-            )
-            if n < 0:
-                return ESCAPED, step, -1, ovmax, rebuilds
-            if n > nb_j.shape[0]:
-                return NEED_CAPACITY, step, n, ovmax, rebuilds
-            rebuilds += 1
-        forces(
-            x,
-            v,
-            w,
-            rad,
-            sp,
-            nflow,
-            Lx,
-            Ly,
-            zwall,
-            KN,
-            GN,
-            KT,
-            GT,
-            mu,
-            dt,
-            nb_start,
-            nb_j,
-            nb_hist,
-            hw,
-            fbuf,
-            tbuf,
-            chunk_f,
-            cmax,
-            cwho,
-        )
-        worst = -1
-        for c in range(nb):
-            if cmax[c] > ovmax:
-                ovmax = cmax[c]
-                worst = cwho[c]
-        if ovmax > ov_limit:
-            reduce_kick(f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, 0.5 * dt)
-            return OVERLAP, step + 1, worst, ovmax, rebuilds
-        if step == nsteps - 1:
-            reduce_kick(f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, 0.5 * dt)
-        else:
-            reduce_kick_drift(
-                f, tq, fbuf, tbuf, x, v, w, mass, invm, invI, g, xref, Lx, Ly, dt, pc, cmax, cwho
-            )
-    return OK, nsteps, -1, ovmax, rebuilds
+    nsteps, dt, x, v, w, f, tq, fbuf, tbuf, rad, sp, mass, invm, invI, nflow, g, Lx, Ly, zwall,
+    KN, GN, KT, GT, mu, skin, csize, nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, hw,
+    ident, sort, xref, chunk_f, pc, cmax, cwho, ov_limit, sync, istate, fstate,
+):  # fmt: skip
+    """``steps`` on this thread, every chunk in turn (one thread, or a team that could not
+    start)."""
+    steps(
+        0, False, nsteps, dt, x, v, w, f, tq, fbuf, tbuf, rad, sp, mass, invm, invI, nflow, g, Lx,
+        Ly, zwall, KN, GN, KT, GT, mu, skin, csize, nb_start, nb_j, nb_hist, tmp_start, tmp_j,
+        tmp_hist, hw, ident, sort, xref, chunk_f, pc, cmax, cwho, ov_limit, sync, istate, fstate,
+    )  # fmt: skip
+
+
+@njit(parallel=True, cache=True)
+def advance_team(
+    nsteps, dt, x, v, w, f, tq, fbuf, tbuf, rad, sp, mass, invm, invI, nflow, g, Lx, Ly, zwall,
+    KN, GN, KT, GT, mu, skin, csize, nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, hw,
+    ident, sort, xref, chunk_f, pc, cmax, cwho, ov_limit, sync, istate, fstate,
+):  # fmt: skip
+    """``steps`` on a team of one thread per chunk inside a single parallel region, so that
+    a step costs two barriers (about 0.2 microseconds each on an idle machine) instead of two
+    parallel-region launches (tens of microseconds in numba, which is what a step of 2000
+    particles takes on two cores). ``sync`` must be zero on entry; ``sync[PRESENT] >=
+    ABORTED`` on return means the threads did not all start and nothing was done."""
+    nth = chunk_f.shape[0] - 1
+    for t in prange(nth):
+        if team_start(sync, nth):
+            steps(
+                t, True, nsteps, dt, x, v, w, f, tq, fbuf, tbuf, rad, sp, mass, invm, invI,
+                nflow, g, Lx, Ly, zwall, KN, GN, KT, GT, mu, skin, csize, nb_start, nb_j,
+                nb_hist, tmp_start, tmp_j, tmp_hist, hw, ident, sort, xref, chunk_f, pc, cmax, cwho,
+                ov_limit, sync, istate, fstate,
+            )  # fmt: skip

@@ -150,13 +150,14 @@ def simulate(
             raise BlowUp(
                 f"blow-up at t = {sim.time:.6g}: kinetic energy per unit mass "
                 f"{row['kinetic_energy'] / mean_mass:.3g} exceeds "
-                f"{KE_PER_MASS_LIMIT:g}; fastest particle {int(sim.order[k])}",
+                f"{KE_PER_MASS_LIMIT:g}; fastest particle {sim.particle_id(k)}",
                 sim.time,
-                int(sim.order[k]),
+                sim.particle_id(k),
             )
 
     def snapshot() -> None:
-        writer.snapshot(sim.time, sim.x, sim.rad, sim.sp, sim.v)
+        k = sim.input_order()  # the same particle on the same row in every snapshot
+        writer.snapshot(sim.time, sim.x[k], sim.rad[k], sim.sp[k], sim.v[k])
 
     progress = Progress(quiet, d["end"])
     interrupted: KeyboardInterrupt | None = None  # Ctrl-C, or the CLI's SIGTERM subclass

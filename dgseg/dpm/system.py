@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import kernels
+from . import kernels, sync
 
 
 class BlowUp(RuntimeError):
@@ -82,6 +82,7 @@ class Simulation:
         w=None,
         threads: int = 1,
         overlap_limit: float = 0.25,
+        sort_by_cell: bool = False,
     ):
         contact = contact or Contact()
         x = np.array(x, dtype=float).reshape(-1, 3)
@@ -129,6 +130,10 @@ class Simulation:
         self.skin = float(skin)
         self.csize = 2.0 * float(rad.max()) + self.skin
         self.overlap_limit = float(overlap_limit)
+        self.sort_by_cell = bool(sort_by_cell)
+        # ident[k]: the number (in ``order``) of the flowing particle now stored at k; list
+        # rebuilds renumber the flowing particles when ``sort_by_cell`` (kernels.rebuild)
+        self.ident = np.arange(self.nflow, dtype=np.int64)
         self.time = 0.0
         self.steps = 0
         self.rebuilds = 0
@@ -140,11 +145,16 @@ class Simulation:
     def set_threads(self, threads: int) -> None:
         threads = max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
         self.threads = threads
+        self.team = True  # run threads > 1 as one team of threads per advance call
+        self.team_aborts = 0
         nf = self.nflow
         self.pc = np.linspace(0, nf, threads + 1).astype(np.int64)
         self.chunk_f = self.pc.copy()
-        self.cmax = np.zeros(threads)
-        self.cwho = np.full(threads, -1, dtype=np.int64)
+        self.cmax = np.zeros((2, threads))
+        self.cwho = np.full((2, threads), -1, dtype=np.int64)
+        self.sync = sync.new_sync()
+        self.istate = np.zeros(5, dtype=np.int64)
+        self.fstate = np.zeros(1)
         self.fbuf = np.zeros((threads, nf, 3))
         self.tbuf = np.zeros((threads, nf, 3))
 
@@ -169,12 +179,23 @@ class Simulation:
         while True:
             n = kernels.rebuild(
                 self.x,
+                self.v,
+                self.w,
+                self.f,
+                self.tq,
                 self.rad,
+                self.sp,
+                self.mass,
+                self.invm,
+                self.invI,
+                self.hw,
+                self.ident,
                 self.nflow,
                 self.Lx,
                 self.Ly,
                 self.csize,
                 self.skin,
+                self.sort_by_cell,
                 self.nb_start,
                 self.nb_j,
                 self.nb_hist,
@@ -192,8 +213,7 @@ class Simulation:
             self._grow_lists(n)
 
     def _forces(self, hdt: float) -> None:
-        numba.set_num_threads(self.threads)
-        kernels.forces(
+        kernels.forces_all(
             self.x,
             self.v,
             self.w,
@@ -216,16 +236,10 @@ class Simulation:
             self.fbuf,
             self.tbuf,
             self.chunk_f,
-            self.cmax,
-            self.cwho,
-        )
-        kernels.reduce_kick(
+            self.cmax[1],
+            self.cwho[1],
             self.f,
             self.tq,
-            self.fbuf,
-            self.tbuf,
-            self.v,
-            self.w,
             self.mass,
             self.invm,
             self.invI,
@@ -247,10 +261,9 @@ class Simulation:
     # -- stepping ------------------------------------------------------------------------------
     def advance(self, nsteps: int) -> None:
         """Advance ``nsteps`` steps of dt; raise ``BlowUp`` (state kept as reached) on failure."""
-        numba.set_num_threads(self.threads)
         left = int(nsteps)
         while left > 0:
-            status, done, who, ov, nreb = kernels.advance(
+            args = (
                 left,
                 self.dt,
                 self.x,
@@ -284,13 +297,33 @@ class Simulation:
                 self.tmp_j,
                 self.tmp_hist,
                 self.hw,
+                self.ident,
+                self.sort_by_cell,
                 self.xref,
                 self.chunk_f,
                 self.pc,
                 self.cmax,
                 self.cwho,
                 self.overlap_limit,
+                self.sync,
+                self.istate,
+                self.fstate,
             )
+            self.sync[:] = 0
+            if self.threads > 1 and self.team:
+                numba.set_num_threads(self.threads)
+                kernels.advance_team(*args)
+                if self.sync[sync.PRESENT] >= sync.ABORTED:
+                    # the threads did not all start (OMP_DYNAMIC, a thread limit): nothing was
+                    # done; the same chunks on this thread give the same numbers
+                    self.team = False
+                    self.team_aborts += 1
+                    self.sync[:] = 0
+                    kernels.advance(*args)
+            else:
+                kernels.advance(*args)
+            status, done, who, nreb = (int(q) for q in self.istate[:4])
+            ov = float(self.fstate[0])
             self.rebuilds += nreb
             self.max_overlap_seen = max(self.max_overlap_seen, ov)
             left -= done
@@ -307,7 +340,7 @@ class Simulation:
                 self.time += self.dt
                 continue
             t = self.time + (self.dt if status != kernels.OVERLAP else 0.0)
-            pid = int(self.order[who]) if who >= 0 else -1
+            pid = self.particle_id(who)
             if status == kernels.OVERLAP:
                 msg = (
                     f"blow-up at t = {t:.6g}: particle {pid} overlaps by {ov:.3g} of a "
@@ -318,6 +351,22 @@ class Simulation:
             else:
                 msg = f"blow-up at t = {t:.6g}: a particle escaped far above the box"
             raise BlowUp(msg, t, pid)
+
+    # -- particle numbers ------------------------------------------------------------------------
+    def particle_id(self, k: int) -> int:
+        """The input number (position in the arrays given to the constructor) of the particle
+        stored at ``k`` (-1 for none)."""
+        if k < 0:
+            return -1
+        return int(self.order[self.ident[k]] if k < self.nflow else self.order[k])
+
+    def input_order(self) -> np.ndarray:
+        """Indices that put the stored particles in a fixed order, whatever renumbering the
+        list rebuilds did: flowing particles as the constructor ordered them, then the base
+        (``x[sim.input_order()]`` is the same particle at the same row in every snapshot)."""
+        inv = np.empty(self.nflow, dtype=np.int64)
+        inv[self.ident] = np.arange(self.nflow)
+        return np.concatenate([inv, np.arange(self.nflow, self.n)])
 
     # -- diagnostics ---------------------------------------------------------------------------
     def kinetic_energy(self) -> float:
