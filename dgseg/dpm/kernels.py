@@ -48,46 +48,14 @@ MIN_CELL_LIMIT = 1_000_000
 
 
 @njit(cache=True)
-def _permute_vec3(a, old_of, buf):
-    """``a[:n] = a[old_of]`` for an (N, 3) array, ``n = old_of.size``."""
-    n = old_of.shape[0]
-    for k in range(n):
-        for d in range(3):
-            buf[k, d] = a[old_of[k], d]
-    for k in range(n):
-        for d in range(3):
-            a[k, d] = buf[k, d]
+def _cells(x, nflow, Lx, Ly, csize, sort):
+    """Linked cells of all particles and the new numbering of the flowing ones.
 
-
-@njit(cache=True)
-def _permute(a, old_of, buf):
-    """``a[:n] = a[old_of]`` for a 1-D array, ``n = old_of.size``."""
-    n = old_of.shape[0]
-    for k in range(n):
-        buf[k] = a[old_of[k]]
-    for k in range(n):
-        a[k] = buf[k]
-
-
-@njit(cache=True)
-def rebuild(
-    x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident, nflow, Lx, Ly, csize, skin, sort,
-    nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, xref, chunk_f,
-):  # fmt: skip
-    """Rebuild the half Verlet list with linked cells and carry tangential springs over.
-
-    With ``sort``, the flowing particles are first renumbered in cell order, slab by slab
-    along x (then z, then y within a slab): neighbours then sit close in memory, and the
-    contiguous chunks of the threads become slabs of the box that touch only at their two faces,
-    so the threads hardly share cache lines (measured on the paper box: 2 threads 1.2x faster
-    than 1 unsorted, 1.75x sorted). Every per-particle array, ``ident`` (the particle's input
-    number) included, is permuted; the springs follow their pairs, with the sign flipped where
-    the renumbering swaps which particle of a pair comes first (the spring is the displacement
-    of the first relative to the second).
-
-    Returns the number of pairs (> capacity: nothing changed, not even the order; enlarge and
-    call again) or -1 when the cell grid would be absurdly large (a particle escaped upwards).
-    """
+    Returns ``(ok, ncx, ncy, ncz, zlo, pcell, cstart, clist, new_of, old_of)``: cell of each
+    particle, CSR cell lists, and ``old_of[new]`` / ``new_of[old]`` (with ``sort`` a counting
+    sort of the flowing particles by (cx, cz, cy); base particles keep their numbers; without,
+    the identity). ``ok`` is False when the grid would be absurdly large (a particle escaped
+    upwards). Deterministic, so every thread of a team computing it gets the same answer."""
     n_all = x.shape[0]
     zlo = x[0, 2]
     zhi = x[0, 2]
@@ -100,13 +68,19 @@ def rebuild(
     ncx = max(1, int(Lx / csize))
     ncy = max(1, int(Ly / csize))
     ncz = int((zhi - zlo) / csize) + 1
-    if ncz * ncx * ncy > max(MIN_CELL_LIMIT, 64 * n_all):
-        return -1
+    ok = ncz * ncx * ncy <= max(MIN_CELL_LIMIT, 64 * n_all)
+    if not ok:
+        ncz = 1
     wx = Lx / ncx
     wy = Ly / ncy
     ncell = ncx * ncy * ncz
     cstart = np.zeros(ncell + 1, dtype=np.int64)
     pcell = np.empty(n_all, dtype=np.int64)
+    new_of = np.arange(n_all)
+    old_of = np.arange(nflow)
+    clist = np.empty(n_all, dtype=np.int64)
+    if not ok:
+        return ok, ncx, ncy, ncz, zlo, pcell, cstart, clist, new_of, old_of
     for p in range(n_all):
         cx = min(max(int(x[p, 0] / wx), 0), ncx - 1)
         cy = min(max(int(x[p, 1] / wy), 0), ncy - 1)
@@ -117,15 +91,10 @@ def rebuild(
     for c in range(ncell):
         cstart[c + 1] += cstart[c]
     cursor = cstart[:-1].copy()
-    clist = np.empty(n_all, dtype=np.int64)
     for p in range(n_all):
         c = pcell[p]
         clist[cursor[c]] = p
         cursor[c] += 1
-    # the new numbering of the flowing particles: a counting sort by (cx, cz, cy); base
-    # particles keep theirs. old_of[new] and new_of[old]; the identity without ``sort``
-    new_of = np.arange(n_all)
-    old_of = np.arange(nflow)
     if sort:
         kstart = np.zeros(ncell + 1, dtype=np.int64)
         for p in range(nflow):
@@ -140,15 +109,28 @@ def rebuild(
             old_of[kstart[key]] = p
             new_of[p] = kstart[key]
             kstart[key] += 1
+    return ok, ncx, ncy, ncz, zlo, pcell, cstart, clist, new_of, old_of
+
+
+@njit(cache=True)
+def _rows(
+    lo, hi, x, rad, Lx, Ly, skin, ncx, ncy, ncz, pcell, cstart, clist, new_of, old_of,
+    nb_start, nb_j, nb_hist, out_start, out_j, out_hist,
+):  # fmt: skip
+    """List rows of the flowing particles ``lo .. hi-1`` (new numbers) into ``out_*`` from
+    index 0 on (``out_start[i - lo]`` is the row start of ``i``); returns the number of pairs,
+    which may exceed the room in ``out_j`` (then only the count is right). Springs are copied
+    from the old list (``nb_*``, old numbers): a pair sits in the row of its lower old number,
+    and the spring changes sign when the new numbering swaps the pair's order."""
     # distinct neighbour-cell offsets per periodic direction (fewer than 3 cells: no repeats)
     offx = np.array([-1, 0, 1]) if ncx >= 3 else (np.array([0, 1]) if ncx == 2 else np.array([0]))
     offy = np.array([-1, 0, 1]) if ncy >= 3 else (np.array([0, 1]) if ncy == 2 else np.array([0]))
     hLx = 0.5 * Lx
     hLy = 0.5 * Ly
-    cap = tmp_j.shape[0]
+    cap = out_j.shape[0]
     n = 0
-    for i in range(nflow):  # new numbers; oi, oj old ones (the arrays are still in old order)
-        tmp_start[i] = n
+    for i in range(lo, hi):  # new numbers; oi, oj old ones (the arrays are still in old order)
+        out_start[i - lo] = n
         oi = old_of[i]
         c = pcell[oi]
         cx = c % ncx
@@ -186,31 +168,119 @@ def rebuild(
                         rc = ri + rad[oj]
                         if dx * dx + dy * dy + dz * dz < rc * rc:
                             if n < cap:
-                                tmp_j[n] = j
-                                tmp_hist[n, 0] = 0.0
-                                tmp_hist[n, 1] = 0.0
-                                tmp_hist[n, 2] = 0.0
-                                # the old list holds the pair in the row of its lower old number
+                                out_j[n] = j
+                                out_hist[n, 0] = 0.0
+                                out_hist[n, 1] = 0.0
+                                out_hist[n, 2] = 0.0
                                 row, other, sgn = (oi, oj, 1.0) if oi < oj else (oj, oi, -1.0)
                                 for kk in range(nb_start[row], nb_start[row + 1]):
                                     if nb_j[kk] == other:
-                                        tmp_hist[n, 0] = sgn * nb_hist[kk, 0]
-                                        tmp_hist[n, 1] = sgn * nb_hist[kk, 1]
-                                        tmp_hist[n, 2] = sgn * nb_hist[kk, 2]
+                                        out_hist[n, 0] = sgn * nb_hist[kk, 0]
+                                        out_hist[n, 1] = sgn * nb_hist[kk, 1]
+                                        out_hist[n, 2] = sgn * nb_hist[kk, 2]
                                         break
                             n += 1
-    tmp_start[nflow] = n
-    if n > cap:
+    out_start[hi - lo] = n
+    return n
+
+
+@njit(cache=True)
+def _gather_permuted(lo, hi, old_of, x, v, w, f, tq, hw, rad, mass, invm, invI, sp, ident):
+    """Copies of the per-particle arrays' rows ``old_of[lo:hi]`` (the new order of those rows):
+    read everything before anybody writes, so a team can then write its parts in place."""
+    m = hi - lo
+    vec = np.empty((6, m, 3))
+    sca = np.empty((4, m))
+    ints = np.empty((2, m), dtype=np.int64)
+    for k in range(m):
+        o = old_of[lo + k]
+        for d in range(3):
+            vec[0, k, d] = x[o, d]
+            vec[1, k, d] = v[o, d]
+            vec[2, k, d] = w[o, d]
+            vec[3, k, d] = f[o, d]
+            vec[4, k, d] = tq[o, d]
+            vec[5, k, d] = hw[o, d]
+        sca[0, k] = rad[o]
+        sca[1, k] = mass[o]
+        sca[2, k] = invm[o]
+        sca[3, k] = invI[o]
+        ints[0, k] = sp[o]
+        ints[1, k] = ident[o]
+    return vec, sca, ints
+
+
+@njit(cache=True)
+def _scatter_permuted(lo, vec, sca, ints, x, v, w, f, tq, hw, rad, mass, invm, invI, sp, ident):
+    """Write back what ``_gather_permuted`` read, at rows ``lo ..``."""
+    for k in range(sca.shape[1]):
+        i = lo + k
+        for d in range(3):
+            x[i, d] = vec[0, k, d]
+            v[i, d] = vec[1, k, d]
+            w[i, d] = vec[2, k, d]
+            f[i, d] = vec[3, k, d]
+            tq[i, d] = vec[4, k, d]
+            hw[i, d] = vec[5, k, d]
+        rad[i] = sca[0, k]
+        mass[i] = sca[1, k]
+        invm[i] = sca[2, k]
+        invI[i] = sca[3, k]
+        sp[i] = ints[0, k]
+        ident[i] = ints[1, k]
+
+
+@njit(cache=True)
+def _balance(nb_start, nflow, chunk_f):
+    """Force chunks balanced by pair count (plus one per particle for the wall and
+    bookkeeping)."""
+    nth = chunk_f.shape[0] - 1
+    n = nb_start[nflow]
+    chunk_f[0] = 0
+    chunk_f[nth] = nflow
+    i = 0
+    for c in range(1, nth):
+        target = c * (n + nflow) / nth
+        while i < nflow and nb_start[i] + i < target:
+            i += 1
+        chunk_f[c] = i
+
+
+@njit(cache=True)
+def rebuild(
+    x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident, nflow, Lx, Ly, csize, skin, sort,
+    nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, xref, chunk_f,
+):  # fmt: skip
+    """Rebuild the half Verlet list with linked cells and carry tangential springs over.
+
+    With ``sort``, the flowing particles are first renumbered in cell order, slab by slab
+    along x (then z, then y within a slab): neighbours then sit close in memory, and the
+    contiguous chunks of the threads become slabs of the box that touch only at their two faces,
+    so the threads hardly share cache lines (measured on the paper box: 2 threads 1.2x faster
+    than 1 unsorted, 1.75x sorted). Every per-particle array, ``ident`` (the particle's input
+    number) included, is permuted; the springs follow their pairs, with the sign flipped where
+    the renumbering swaps which particle of a pair comes first (the spring is the displacement
+    of the first relative to the second). ``rebuild_part`` is the same for a team of threads.
+
+    Returns the number of pairs (> capacity: nothing changed, not even the order; enlarge and
+    call again) or -1 when the cell grid would be absurdly large (a particle escaped upwards).
+    """
+    ok, ncx, ncy, ncz, zlo, pcell, cstart, clist, new_of, old_of = _cells(
+        x, nflow, Lx, Ly, csize, sort
+    )
+    if not ok:
+        return -1
+    n = _rows(
+        0, nflow, x, rad, Lx, Ly, skin, ncx, ncy, ncz, pcell, cstart, clist, new_of, old_of,
+        nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist,
+    )  # fmt: skip
+    if n > tmp_j.shape[0]:
         return n
     if sort:
-        buf = np.empty((nflow, 3))
-        for a in (x, v, w, f, tq, hw):
-            _permute_vec3(a, old_of, buf)
-        for b in (rad, mass, invm, invI):
-            _permute(b, old_of, buf[:, 0].copy())
-        ibuf = np.empty(nflow, dtype=np.int64)
-        _permute(sp, old_of, ibuf)
-        _permute(ident, old_of, ibuf)
+        vec, sca, ints = _gather_permuted(
+            0, nflow, old_of, x, v, w, f, tq, hw, rad, mass, invm, invI, sp, ident
+        )
+        _scatter_permuted(0, vec, sca, ints, x, v, w, f, tq, hw, rad, mass, invm, invI, sp, ident)
     for i in range(nflow + 1):
         nb_start[i] = tmp_start[i]
     for k in range(n):
@@ -222,16 +292,67 @@ def rebuild(
         xref[i, 0] = x[i, 0]
         xref[i, 1] = x[i, 1]
         xref[i, 2] = x[i, 2]
-    # balance force chunks by pair count (plus one per particle for the wall and bookkeeping)
-    nth = chunk_f.shape[0] - 1
-    chunk_f[0] = 0
-    chunk_f[nth] = nflow
-    i = 0
-    for c in range(1, nth):
-        target = c * (n + nflow) / nth
-        while i < nflow and nb_start[i] + i < target:
-            i += 1
-        chunk_f[c] = i
+    _balance(nb_start, nflow, chunk_f)
+    return n
+
+
+@njit(cache=True)
+def rebuild_part(
+    t, nth, sync, counts, x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident, nflow, Lx, Ly,
+    csize, skin, sort, nb_start, nb_j, nb_hist, xref, chunk_f,
+):  # fmt: skip
+    """``rebuild`` by thread ``t`` of a team of ``nth``: every thread computes the (cheap,
+    deterministic) cell grid itself, builds the rows of its share of the particles into its own
+    buffers, and after a barrier copies them to their place in the list (offsets from the
+    shared ``counts``) and permutes its share of the particle arrays. Same list, same numbers,
+    same return value as ``rebuild``, for every thread."""
+    ok, ncx, ncy, ncz, zlo, pcell, cstart, clist, new_of, old_of = _cells(
+        x, nflow, Lx, Ly, csize, sort
+    )
+    if not ok:
+        return -1
+    lo = t * nflow // nth
+    hi = (t + 1) * nflow // nth
+    room = nb_j.shape[0]
+    o_start = np.empty(hi - lo + 1, dtype=np.int64)
+    o_j = np.empty(room, dtype=np.int64)
+    o_hist = np.empty((room, 3))
+    counts[t] = _rows(
+        lo, hi, x, rad, Lx, Ly, skin, ncx, ncy, ncz, pcell, cstart, clist, new_of, old_of,
+        nb_start, nb_j, nb_hist, o_start, o_j, o_hist,
+    )  # fmt: skip
+    if sort:
+        vec, sca, ints = _gather_permuted(
+            lo, hi, old_of, x, v, w, f, tq, hw, rad, mass, invm, invI, sp, ident
+        )
+    barrier(sync, nth)  # every row built and every old value read: now the writes
+    n = 0
+    off = 0
+    for q in range(nth):
+        if q < t:
+            off += counts[q]
+        n += counts[q]
+    if n > room:
+        return n
+    if sort:
+        _scatter_permuted(lo, vec, sca, ints, x, v, w, f, tq, hw, rad, mass, invm, invI, sp, ident)
+    for k in range(hi - lo):
+        nb_start[lo + k] = off + o_start[k]
+    if t == nth - 1:
+        nb_start[nflow] = n
+    for k in range(counts[t]):
+        nb_j[off + k] = o_j[k]
+        nb_hist[off + k, 0] = o_hist[k, 0]
+        nb_hist[off + k, 1] = o_hist[k, 1]
+        nb_hist[off + k, 2] = o_hist[k, 2]
+    for i in range(lo, hi):
+        xref[i, 0] = x[i, 0]
+        xref[i, 1] = x[i, 1]
+        xref[i, 2] = x[i, 2]
+    barrier(sync, nth)
+    if t == 0:
+        _balance(nb_start, nflow, chunk_f)
+    barrier(sync, nth)
     return n
 
 
@@ -275,15 +396,15 @@ def _drift(i, x, v, xref, Lx, Ly, dt):
 
 
 @njit(inline="always")
-def _gather(i, f, tq, fbuf, tbuf, m, g):
-    """Gravity plus the chunk slabs into f[i], tq[i]; the slabs are cleared."""
+def _gather(i, nslab, f, tq, fbuf, tbuf, m, g):
+    """Gravity plus the first ``nslab`` chunk slabs into f[i], tq[i]; those are cleared."""
     fx = m * g[0]
     fy = m * g[1]
     fz = m * g[2]
     tx = 0.0
     ty = 0.0
     tz = 0.0
-    for cc in range(fbuf.shape[0]):
+    for cc in range(nslab):
         fx += fbuf[cc, i, 0]
         fy += fbuf[cc, i, 1]
         fz += fbuf[cc, i, 2]
@@ -536,25 +657,39 @@ def forces_chunk(
     cwho[c] = ovw
 
 
+@njit(inline="always")
+def _slabs(i, nslab, chunk_f):
+    """How many chunk slabs can hold forces on particle ``i`` (``nslab``: the answer for
+    ``i - 1``): a chunk's list rows only reach particles ``j > i`` of its own rows, so the slab
+    of chunk ``cc`` is zero below ``chunk_f[cc]``, and gathering it there is wasted traffic."""
+    while nslab < chunk_f.shape[0] - 1 and chunk_f[nslab] <= i:
+        nslab += 1
+    return nslab
+
+
 @njit(cache=True)
-def reduce_kick_chunk(c, f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, hdt):
+def reduce_kick_chunk(c, f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, chunk_f, hdt):
     """Sum the chunk slabs (and gravity) into ``f``/``tq`` for the particles of chunk ``c`` of
     ``pc``, clear the slabs there, second half kick (``hdt = 0`` only gathers the forces)."""
+    ns = 0
     for i in range(pc[c], pc[c + 1]):
-        fx, fy, fz, tx, ty, tz = _gather(i, f, tq, fbuf, tbuf, mass[i], g)
+        ns = _slabs(i, ns, chunk_f)
+        fx, fy, fz, tx, ty, tz = _gather(i, ns, f, tq, fbuf, tbuf, mass[i], g)
         _kick(i, v, w, fx, fy, fz, tx, ty, tz, hdt * invm[i], hdt * invI[i])
 
 
 @njit(cache=True)
 def reduce_kick_drift_chunk(
-    c, f, tq, fbuf, tbuf, x, v, w, mass, invm, invI, g, xref, Lx, Ly, dt, pc, dmax, dwho
+    c, f, tq, fbuf, tbuf, x, v, w, mass, invm, invI, g, xref, Lx, Ly, dt, pc, chunk_f, dmax, dwho
 ):
     """``reduce_kick_chunk`` of one step fused with ``kick_drift_chunk`` of the next: both half
     kicks use the same force, so this is one kick of dt and a drift (leapfrog)."""
     dm = 0.0
     bad = -1
+    ns = 0
     for i in range(pc[c], pc[c + 1]):
-        fx, fy, fz, tx, ty, tz = _gather(i, f, tq, fbuf, tbuf, mass[i], g)
+        ns = _slabs(i, ns, chunk_f)
+        fx, fy, fz, tx, ty, tz = _gather(i, ns, f, tq, fbuf, tbuf, mass[i], g)
         _kick(i, v, w, fx, fy, fz, tx, ty, tz, dt * invm[i], dt * invI[i])
         d2 = _drift(i, x, v, xref, Lx, Ly, dt)
         if not d2 < 1e200:
@@ -578,7 +713,7 @@ def forces_all(
             nb_hist, hw, fbuf, tbuf, chunk_f, cmax, cwho,
         )  # fmt: skip
     for c in range(pc.shape[0] - 1):
-        reduce_kick_chunk(c, f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, hdt)
+        reduce_kick_chunk(c, f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, chunk_f, hdt)
 
 
 @njit(cache=True)
@@ -596,7 +731,8 @@ def steps(
     Both ways give the same numbers bit for bit for the same number of chunks. Every thread
     takes the same decisions from the same shared data after a barrier, so all leave the loop
     together. ``cmax``/``cwho`` row 0 is the displacement check, row 1 the overlap check (two
-    rows, so no thread overwrites what another is still reading). Thread 0 writes
+    rows, so no thread overwrites what another is still reading); ``cwho`` row 2 holds the
+    team's pair counts during a list rebuild (``rebuild_part``). Thread 0 writes
     ``istate = (status, steps_done, particle, rebuilds)`` and ``fstate[0]`` the largest relative
     overlap; on ``NEED_CAPACITY`` step ``steps_done`` has been drifted but its forces are not
     computed yet (see ``Simulation.advance``).
@@ -631,14 +767,17 @@ def steps(
             status, done = NONFINITE, step
             break
         if dm > skin2:
-            if t == 0:
-                istate[4] = rebuild(
+            if team:
+                n = rebuild_part(
+                    t, nth, sync, cwho[2], x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident,
+                    nflow, Lx, Ly, csize, skin, sort, nb_start, nb_j, nb_hist, xref, chunk_f,
+                )  # fmt: skip
+            else:
+                n = rebuild(
                     x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident, nflow, Lx, Ly, csize,
                     skin, sort, nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, xref,
                     chunk_f,
                 )  # fmt: skip
-            barrier(sync, nth)
-            n = istate[4]
             if n < 0:
                 status, done = ESCAPED, step
                 break
@@ -658,7 +797,9 @@ def steps(
                 who = ovwho[c]
         if ovmax > ov_limit or step == nsteps - 1:
             for c in range(lo, hi):
-                reduce_kick_chunk(c, f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, 0.5 * dt)
+                reduce_kick_chunk(
+                    c, f, tq, fbuf, tbuf, v, w, mass, invm, invI, g, pc, chunk_f, 0.5 * dt
+                )
             if ovmax > ov_limit:
                 status, done = OVERLAP, step + 1
                 break
@@ -668,7 +809,7 @@ def steps(
             for c in range(lo, hi):
                 reduce_kick_drift_chunk(
                     c, f, tq, fbuf, tbuf, x, v, w, mass, invm, invI, g, xref, Lx, Ly, dt, pc,
-                    dmax, dwho,
+                    chunk_f, dmax, dwho,
                 )  # fmt: skip
             barrier(sync, nth)
     if t == 0:
