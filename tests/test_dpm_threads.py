@@ -14,7 +14,7 @@ from test_dpm_contacts import gas
 
 from dgseg.dpm import sync
 from dgseg.dpm.chute import Mixture, build_chute, make_base
-from dgseg.dpm.system import Contact, Simulation
+from dgseg.dpm.system import Contact, Simulation, TeamChoice
 
 two_threads = pytest.mark.skipif(
     numba.config.NUMBA_NUM_THREADS < 2, reason="needs numba with at least 2 threads"
@@ -106,11 +106,11 @@ def test_team_equals_one_thread_doing_every_chunk(system, developed):
         a.set_threads(2)
         a._rebuild()
     b = copy.deepcopy(a)
-    b.team = False
+    a.choice.forced, b.choice.forced = True, False
     r0 = a.rebuilds
     a.advance(3000)
     b.advance(3000)
-    assert a.team and a.team_aborts == 0
+    assert a.team and a.team_aborts == 0 and a.team_steps == 3000 and b.team_steps == 0
     assert a.rebuilds - r0 >= 3
     for name in ("x", "v", "w", "ident", "nb_hist"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
@@ -121,7 +121,7 @@ def test_team_falls_back_when_its_threads_do_not_start(developed, monkeypatch):
     """If the threading layer runs fewer threads than asked (OMP_DYNAMIC, a thread limit), the
     team gives up at once and the step runs on one thread with the same chunks: same bits."""
     a, b = clone(developed, 2), clone(developed, 2)
-    b.team = False
+    a.choice.forced, b.choice.forced = True, False
     real = numba.set_num_threads
     monkeypatch.setattr(numba, "set_num_threads", lambda n: real(1))
     try:
@@ -129,7 +129,7 @@ def test_team_falls_back_when_its_threads_do_not_start(developed, monkeypatch):
     finally:
         real(numba.config.NUMBA_NUM_THREADS)
     b.advance(500)
-    assert a.team_aborts == 1 and not a.team
+    assert a.team_aborts == 1 and not a.team and a.team_steps == 0
     assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w)
 
 
@@ -207,3 +207,22 @@ def test_input_order_is_a_fixed_labelling(developed):
     assert np.array_equal(sim.sp[k], sp0) and np.array_equal(sim.rad[k], rad0)
     rows = [0, 7, sim.nflow - 1, sim.nflow, sim.n - 1]
     assert [sim.particle_id(int(k[r])) for r in rows] == [int(sim.order[r]) for r in rows]
+
+
+def test_team_choice_follows_the_measured_rates():
+    """The faster way is used; every ``probe_every``-th slice re-measures the other, so when
+    the load changes (the team falls behind one thread on a shared core) the choice follows."""
+    c = TeamChoice(probe_every=5)
+    assert c.pick() is True  # nothing measured: try the team first
+    c.record(True, 2000, 1.0)
+    assert c.pick() is False  # then measure one thread
+    c.record(False, 2000, 0.6)  # one thread faster (a busy core)
+    picks = [c.pick() for _ in range(20)]
+    assert picks.count(True) == 4 and picks.count(False) == 16
+    c.record(True, 2000, 0.3)  # load gone: the team is faster again
+    picks = [c.pick() for _ in range(20)]
+    assert picks.count(True) == 16
+    c.record(False, 50, 0.001)  # too short a slice to say anything
+    assert c.rate[False] == pytest.approx(2000 / 0.6)
+    c.forced = False
+    assert not any(c.pick() for _ in range(10))

@@ -8,6 +8,7 @@ owns the arrays and advances them.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numba
@@ -48,6 +49,44 @@ def pair_tables(species_mass, tc: float, restitution: float):
             GN[a, b] = gn
             KN[a, b] = mr * ((math.pi / tc) ** 2 + (gn / (2.0 * mr)) ** 2)
     return KN, GN, 2.0 / 7.0 * KN, GN.copy()
+
+
+class TeamChoice:
+    """Whether a multi-threaded ``Simulation`` runs its next slice of steps as a team of threads
+    (``kernels.advance_team``) or on one thread doing every chunk (``kernels.advance``); both
+    give the same numbers bit for bit, so the choice is only about speed.
+
+    On an idle machine the team is faster (1.5-1.8x on two cores); when another job shares a
+    core, the team is as slow as its descheduled thread and falls behind one thread (measured
+    here with one busy process: team 0.56x of one thread). So the rate of each way is measured
+    on slices of ``slice_steps`` steps, the faster one is used, and every ``probe_every``-th
+    slice re-measures the other, so a change of load is noticed within a few seconds.
+    ``forced = True`` / ``False`` fixes the choice (tests, benchmarks).
+    """
+
+    def __init__(self, slice_steps: int = 2000, probe_every: int = 20, min_steps: int = 200):
+        self.slice_steps = slice_steps
+        self.probe_every = probe_every
+        self.min_steps = min_steps
+        self.rate: dict[bool, float | None] = {True: None, False: None}
+        self.slices = 0
+        self.forced: bool | None = None
+
+    def pick(self) -> bool:
+        """True: run the next slice as a team."""
+        if self.forced is not None:
+            return self.forced
+        if self.rate[True] is None:
+            return True
+        if self.rate[False] is None:
+            return False
+        preferred = self.rate[True] >= self.rate[False]
+        self.slices += 1
+        return (not preferred) if self.slices % self.probe_every == 0 else preferred
+
+    def record(self, team: bool, steps: int, wall: float) -> None:
+        if steps >= self.min_steps and wall > 0.0:
+            self.rate[team] = steps / wall
 
 
 @dataclass
@@ -145,8 +184,10 @@ class Simulation:
     def set_threads(self, threads: int) -> None:
         threads = max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
         self.threads = threads
-        self.team = True  # run threads > 1 as one team of threads per advance call
+        self.team = True  # False once a team could not start its threads (then never again)
         self.team_aborts = 0
+        self.team_steps = 0  # steps run by the team so far (the rest: one thread)
+        self.choice = TeamChoice()
         nf = self.nflow
         self.pc = np.linspace(0, nf, threads + 1).astype(np.int64)
         self.chunk_f = self.pc.copy()
@@ -263,8 +304,10 @@ class Simulation:
         """Advance ``nsteps`` steps of dt; raise ``BlowUp`` (state kept as reached) on failure."""
         left = int(nsteps)
         while left > 0:
+            team = self.threads > 1 and self.team and self.choice.pick()
+            n = min(left, self.choice.slice_steps) if self.threads > 1 else left
             args = (
-                left,
+                n,
                 self.dt,
                 self.x,
                 self.v,
@@ -310,19 +353,23 @@ class Simulation:
                 self.fstate,
             )
             self.sync[:] = 0
-            if self.threads > 1 and self.team:
+            t0 = time.perf_counter()
+            if team:
                 numba.set_num_threads(self.threads)
                 kernels.advance_team(*args)
                 if self.sync[sync.PRESENT] >= sync.ABORTED:
                     # the threads did not all start (OMP_DYNAMIC, a thread limit): nothing was
                     # done; the same chunks on this thread give the same numbers
-                    self.team = False
+                    self.team = team = False
                     self.team_aborts += 1
                     self.sync[:] = 0
                     kernels.advance(*args)
             else:
                 kernels.advance(*args)
             status, done, who, nreb = (int(q) for q in self.istate[:4])
+            if self.threads > 1:
+                self.choice.record(team, done, time.perf_counter() - t0)
+                self.team_steps += done if team else 0
             ov = float(self.fstate[0])
             self.rebuilds += nreb
             self.max_overlap_seen = max(self.max_overlap_seen, ov)
