@@ -173,6 +173,7 @@ def test_outputs(tiny):
     for k in ("wall_time", "particle_steps_per_second", "D_com", "D_com_error", "steady"):
         assert k in on_disk
     assert on_disk["interrupted"] is False and on_disk["particle_steps_per_second"] > 1e5
+    assert on_disk["threads"] == 1 and on_disk["team_fraction"] == 0.0
     assert on_disk["status"] == "completed" and on_disk["final_time"] == pytest.approx(0.5)
     assert on_disk["case"]["dpm"]["dt"] == pytest.approx(1e-4)
 

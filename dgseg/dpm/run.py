@@ -245,6 +245,9 @@ def summarise(name, d, sim, rows, mix, nbase, wall, setup, steps) -> dict[str, A
         "setup_time": setup,
         "particle_steps_per_second": sim.nflow * steps / wall if wall > 0 else float("nan"),
         "threads": sim.threads,
+        # share of the steps the team of threads ran (the rest: one thread, when that measured
+        # faster, e.g. beside another job; system.TeamChoice)
+        "team_fraction": sim.team_steps / sim.steps if sim.threads > 1 and sim.steps else 0.0,
         "neighbour_rebuilds": sim.rebuilds,
         "D_com": st.mean,
         "D_com_error": st.error,
