@@ -78,11 +78,15 @@ def measure(
         "samples": {str(th): [] for th in threads_list},
     }
     rebuilds = {th: 0 for th in threads_list}
+    choices: dict[str, object] = {}
     for _ in range(reps):
         for th in threads_list:
             # "2": the team of 2 threads every slice; "2-auto": the default, team or one
             # thread by measured rate (system.TeamChoice)
             sim.set_threads(int(str(th).split("-")[0]))
+            # one TeamChoice per mode for the whole measurement, as in a run (set_threads
+            # would start it afresh each round)
+            sim.choice = choices.setdefault(str(th), sim.choice)
             sim.choice.forced = None if "auto" in str(th) else sim.threads > 1
             sim._rebuild()  # rebalance the force chunks for this thread count
             sim.advance(100)  # warm-up
