@@ -256,8 +256,9 @@ def rebuild(
     With ``sort``, the flowing particles are first renumbered in cell order, slab by slab
     along x (then z, then y within a slab): neighbours then sit close in memory, and the
     contiguous chunks of the threads become slabs of the box that touch only at their two faces,
-    so the threads hardly share cache lines (measured on the paper box: 2 threads 1.2x faster
-    than 1 unsorted, 1.75x sorted). Every per-particle array, ``ident`` (the particle's input
+    so the threads hardly share cache lines (paper box, benchmarks/dpm_throughput.py: one
+    thread 16.1 M particle-steps/s against 11.4 M never renumbered, two threads 1.65x against
+    1.48x of one). Every per-particle array, ``ident`` (the particle's input
     number) included, is permuted; the springs follow their pairs, with the sign flipped where
     the renumbering swaps which particle of a pair comes first (the spring is the displacement
     of the first relative to the second). ``rebuild_part`` is the same for a team of threads.
