@@ -230,26 +230,69 @@ def _scatter_permuted(lo, vec, sca, ints, x, v, w, f, tq, hw, rad, mass, invm, i
         ident[i] = ints[1, k]
 
 
+# Relative costs, fitted to cycle counters per phase and thread on the paper box with 2 threads
+# (docs/dpm.md): a pair whose other particle belongs to the next chunk reads and writes the
+# other thread's cache lines (with CROSS_EXTRA = 0 the first chunk's forces took 50.6 us against
+# 46.1 us; with 0.75, 50.9 against 51.1); gathering a particle's force costs GATHER_BASE plus
+# one per chunk slab that can hold forces on it (12.4 ns with one slab, 16.6 ns with two).
+CROSS_EXTRA = 0.75
+GATHER_BASE = 5.0
+
+
 @njit(cache=True)
-def _balance(nb_start, nflow, chunk_f):
-    """Force chunks balanced by pair count (plus one per particle for the wall and
-    bookkeeping)."""
-    nth = chunk_f.shape[0] - 1
-    n = nb_start[nflow]
-    chunk_f[0] = 0
-    chunk_f[nth] = nflow
+def _cuts(cum, out):
+    """Cut ``n = cum.size - 1`` items into ``out.size - 1`` contiguous chunks of about equal
+    total weight, ``cum`` the cumulative weights (``cum[0] = 0``)."""
+    nth = out.shape[0] - 1
+    n = cum.shape[0] - 1
+    out[0] = 0
+    out[nth] = n
     i = 0
     for c in range(1, nth):
-        target = c * (n + nflow) / nth
-        while i < nflow and nb_start[i] + i < target:
+        target = c * cum[n] / nth
+        while i < n and cum[i] < target:
             i += 1
-        chunk_f[c] = i
+        out[c] = i
+
+
+@njit(cache=True)
+def _balance(nb_start, nb_j, nflow, chunk_f, pc):
+    """Cut the flowing particles into chunks of about equal cost: ``chunk_f`` for the forces
+    (a row costs one plus its pairs, plus ``CROSS_EXTRA`` per pair reaching into the next chunk,
+    found with a first cut that ignores them), and ``pc`` for the force gathering, kicks and
+    drift (``GATHER_BASE`` plus the number of slabs that can hold forces on the particle).
+    ``chunk_f`` decides the summation order of the forces, so it is a function of the list
+    only; ``pc`` does not change any number."""
+    cum = np.empty(nflow + 1)
+    cum[0] = 0.0
+    for i in range(nflow):
+        cum[i + 1] = cum[i] + 1.0 + (nb_start[i + 1] - nb_start[i])
+    _cuts(cum, chunk_f)
+    nth = chunk_f.shape[0] - 1
+    if nth > 1:
+        c = 0
+        for i in range(nflow):
+            while c < nth - 1 and i >= chunk_f[c + 1]:
+                c += 1
+            above = chunk_f[c + 1]
+            cross = 0
+            for kk in range(nb_start[i], nb_start[i + 1]):
+                if above <= nb_j[kk] < nflow:
+                    cross += 1
+            cum[i + 1] = cum[i] + 1.0 + (nb_start[i + 1] - nb_start[i]) + CROSS_EXTRA * cross
+        _cuts(cum, chunk_f)
+    ns = 0
+    for i in range(nflow):
+        while ns < nth and chunk_f[ns] <= i:
+            ns += 1
+        cum[i + 1] = cum[i] + GATHER_BASE + ns
+    _cuts(cum, pc)
 
 
 @njit(cache=True)
 def rebuild(
     x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident, nflow, Lx, Ly, csize, skin, sort,
-    nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, xref, chunk_f,
+    nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, xref, chunk_f, pc,
 ):  # fmt: skip
     """Rebuild the half Verlet list with linked cells and carry tangential springs over.
 
@@ -293,14 +336,14 @@ def rebuild(
         xref[i, 0] = x[i, 0]
         xref[i, 1] = x[i, 1]
         xref[i, 2] = x[i, 2]
-    _balance(nb_start, nflow, chunk_f)
+    _balance(nb_start, nb_j, nflow, chunk_f, pc)
     return n
 
 
 @njit(cache=True)
 def rebuild_part(
     t, nth, sync, counts, x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident, nflow, Lx, Ly,
-    csize, skin, sort, nb_start, nb_j, nb_hist, xref, chunk_f,
+    csize, skin, sort, nb_start, nb_j, nb_hist, xref, chunk_f, pc,
 ):  # fmt: skip
     """``rebuild`` by thread ``t`` of a team of ``nth``: every thread computes the (cheap,
     deterministic) cell grid itself, builds the rows of its share of the particles into its own
@@ -352,7 +395,7 @@ def rebuild_part(
         xref[i, 2] = x[i, 2]
     barrier(sync, nth)
     if t == 0:
-        _balance(nb_start, nflow, chunk_f)
+        _balance(nb_start, nb_j, nflow, chunk_f, pc)
     barrier(sync, nth)
     return n
 
@@ -771,13 +814,13 @@ def steps(
             if team:
                 n = rebuild_part(
                     t, nth, sync, cwho[2], x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident,
-                    nflow, Lx, Ly, csize, skin, sort, nb_start, nb_j, nb_hist, xref, chunk_f,
+                    nflow, Lx, Ly, csize, skin, sort, nb_start, nb_j, nb_hist, xref, chunk_f, pc,
                 )  # fmt: skip
             else:
                 n = rebuild(
                     x, v, w, f, tq, rad, sp, mass, invm, invI, hw, ident, nflow, Lx, Ly, csize,
                     skin, sort, nb_start, nb_j, nb_hist, tmp_start, tmp_j, tmp_hist, xref,
-                    chunk_f,
+                    chunk_f, pc,
                 )  # fmt: skip
             if n < 0:
                 status, done = ESCAPED, step

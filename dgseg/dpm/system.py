@@ -245,6 +245,7 @@ class Simulation:
                 self.tmp_hist,
                 self.xref,
                 self.chunk_f,
+                self.pc,
             )
             if n < 0:
                 raise BlowUp(f"a particle escaped the box at t = {self.time:.6g}", self.time, -1)
