@@ -47,6 +47,23 @@ ESCAPED = 4
 MIN_CELL_LIMIT = 1_000_000
 
 
+@njit(inline="always")
+def _separation(xi0, xi1, xi2, x, j, Lx, Ly):
+    """``(xi - x[j])`` with the minimum image in the periodic x and y (the box is more than
+    twice the interaction range long and wide, so one image is enough)."""
+    dx = xi0 - x[j, 0]
+    if dx > 0.5 * Lx:
+        dx -= Lx
+    elif dx < -0.5 * Lx:
+        dx += Lx
+    dy = xi1 - x[j, 1]
+    if dy > 0.5 * Ly:
+        dy -= Ly
+    elif dy < -0.5 * Ly:
+        dy += Ly
+    return dx, dy, xi2 - x[j, 2]
+
+
 @njit(cache=True)
 def _cells(x, nflow, Lx, Ly, csize, sort):
     """Linked cells of all particles and the new numbering of the flowing ones.
@@ -125,8 +142,6 @@ def _rows(
     # distinct neighbour-cell offsets per periodic direction (fewer than 3 cells: no repeats)
     offx = np.array([-1, 0, 1]) if ncx >= 3 else (np.array([0, 1]) if ncx == 2 else np.array([0]))
     offy = np.array([-1, 0, 1]) if ncy >= 3 else (np.array([0, 1]) if ncy == 2 else np.array([0]))
-    hLx = 0.5 * Lx
-    hLy = 0.5 * Ly
     cap = out_j.shape[0]
     n = 0
     for i in range(lo, hi):  # new numbers; oi, oj old ones (the arrays are still in old order)
@@ -154,17 +169,7 @@ def _rows(
                         j = new_of[oj]
                         if j <= i:
                             continue
-                        dx = xi0 - x[oj, 0]
-                        if dx > hLx:
-                            dx -= Lx
-                        elif dx < -hLx:
-                            dx += Lx
-                        dy = xi1 - x[oj, 1]
-                        if dy > hLy:
-                            dy -= Ly
-                        elif dy < -hLy:
-                            dy += Ly
-                        dz = xi2 - x[oj, 2]
+                        dx, dy, dz = _separation(xi0, xi1, xi2, x, oj, Lx, Ly)
                         rc = ri + rad[oj]
                         if dx * dx + dy * dy + dz * dz < rc * rc:
                             if n < cap:
@@ -425,18 +430,17 @@ def _drift(i, x, v, xref, Lx, Ly, dt):
     x[i, 0] = x0
     x[i, 1] = x1
     x[i, 2] = x2
-    dx = x0 - xref[i, 0]
-    if dx > 0.5 * Lx:
-        dx -= Lx
-    elif dx < -0.5 * Lx:
-        dx += Lx
-    dy = x1 - xref[i, 1]
-    if dy > 0.5 * Ly:
-        dy -= Ly
-    elif dy < -0.5 * Ly:
-        dy += Ly
-    dz = x2 - xref[i, 2]
+    dx, dy, dz = _separation(x0, x1, x2, xref, i, Lx, Ly)
     return dx * dx + dy * dy + dz * dz
+
+
+@njit(inline="always")
+def _watch(d2, i, dm, bad):
+    """Running largest squared displacement ``dm``, and ``bad``: a particle whose displacement
+    is not finite (NaN compares false, so it cannot hide in the maximum)."""
+    if not d2 < 1e200:
+        return dm, i
+    return (d2 if d2 > dm else dm), bad
 
 
 @njit(inline="always")
@@ -492,11 +496,7 @@ def kick_drift_chunk(c, x, v, w, f, tq, invm, invI, xref, Lx, Ly, dt, pc, dmax, 
             hdt * invm[i],
             hdt * invI[i],
         )
-        d2 = _drift(i, x, v, xref, Lx, Ly, dt)
-        if not d2 < 1e200:
-            bad = i
-        elif d2 > dm:
-            dm = d2
+        dm, bad = _watch(_drift(i, x, v, xref, Lx, Ly, dt), i, dm, bad)
     dmax[c] = dm
     dwho[c] = bad
 
@@ -533,8 +533,6 @@ def forces_chunk(
     list rows into the slab ``fbuf[c]``/``tbuf[c]`` (added to it), and their tangential springs
     advanced by one step. ``cmax[c]``/``cwho[c]``: largest overlap relative to the smaller
     diameter of the pair, and the flowing particle concerned."""
-    hLx = 0.5 * Lx
-    hLy = 0.5 * Ly
     ovm = 0.0
     ovw = -1
     for i in range(chunk_f[c], chunk_f[c + 1]):
@@ -557,17 +555,7 @@ def forces_chunk(
         tz = 0.0
         for kk in range(nb_start[i], nb_start[i + 1]):
             j = nb_j[kk]
-            dx = xi0 - x[j, 0]
-            if dx > hLx:
-                dx -= Lx
-            elif dx < -hLx:
-                dx += Lx
-            dy = xi1 - x[j, 1]
-            if dy > hLy:
-                dy -= Ly
-            elif dy < -hLy:
-                dy += Ly
-            dz = xi2 - x[j, 2]
+            dx, dy, dz = _separation(xi0, xi1, xi2, x, j, Lx, Ly)
             rj = rad[j]
             rs = ri + rj
             d2 = dx * dx + dy * dy + dz * dz
@@ -735,11 +723,7 @@ def reduce_kick_drift_chunk(
         ns = _slabs(i, ns, chunk_f)
         fx, fy, fz, tx, ty, tz = _gather(i, ns, f, tq, fbuf, tbuf, mass[i], g)
         _kick(i, v, w, fx, fy, fz, tx, ty, tz, dt * invm[i], dt * invI[i])
-        d2 = _drift(i, x, v, xref, Lx, Ly, dt)
-        if not d2 < 1e200:
-            bad = i
-        elif d2 > dm:
-            dm = d2
+        dm, bad = _watch(_drift(i, x, v, xref, Lx, Ly, dt), i, dm, bad)
     dmax[c] = dm
     dwho[c] = bad
 
