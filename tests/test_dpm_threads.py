@@ -214,8 +214,12 @@ def test_team_choice_follows_the_measured_rates():
     the load changes (the team falls behind one thread on a shared core) the choice follows."""
     c = TeamChoice(probe_every=5)
     assert c.pick() is True  # nothing measured: try the team first
+    c.record(True, 2000, 30.0)  # its first slice compiles the kernel: not a rate
+    assert c.pick() is True and c.rate[True] is None
     c.record(True, 2000, 1.0)
     assert c.pick() is False  # then measure one thread
+    c.record(False, 2000, 20.0)
+    assert c.pick() is False and c.rate[False] is None
     c.record(False, 2000, 0.6)  # one thread faster (a busy core)
     picks = [c.pick() for _ in range(20)]
     assert picks.count(True) == 4 and picks.count(False) == 16

@@ -60,7 +60,8 @@ class TeamChoice:
     core, the team is as slow as its descheduled thread and falls behind one thread (measured
     here with one busy process: team 0.56x of one thread). So the rate of each way is measured
     on slices of ``slice_steps`` steps, the faster one is used, and every ``probe_every``-th
-    slice re-measures the other, so a change of load is noticed within a few seconds.
+    slice re-measures the other, so a change of load is noticed within a few seconds. The first
+    slice of each way is not measured: it includes the one-off compilation of its kernel.
     ``forced = True`` / ``False`` fixes the choice (tests, benchmarks).
     """
 
@@ -69,6 +70,7 @@ class TeamChoice:
         self.probe_every = probe_every
         self.min_steps = min_steps
         self.rate: dict[bool, float | None] = {True: None, False: None}
+        self.warm = {True: False, False: False}  # first slice of that way done
         self.slices = 0
         self.forced: bool | None = None
 
@@ -85,7 +87,9 @@ class TeamChoice:
         return (not preferred) if self.slices % self.probe_every == 0 else preferred
 
     def record(self, team: bool, steps: int, wall: float) -> None:
-        if steps >= self.min_steps and wall > 0.0:
+        if not self.warm[team]:
+            self.warm[team] = True
+        elif steps >= self.min_steps and wall > 0.0:
             self.rate[team] = steps / wall
 
 
