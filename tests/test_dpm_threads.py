@@ -230,3 +230,17 @@ def test_team_choice_follows_the_measured_rates():
     assert c.rate[False] == pytest.approx(2000 / 0.6)
     c.forced = False
     assert not any(c.pick() for _ in range(10))
+
+
+def test_compile_takes_no_step(developed):
+    """``Simulation.compile`` (called by a run before its timer starts) loads both kernels but
+    changes nothing: same state, and the same trajectory afterwards as a copy that skipped it."""
+    a, b = clone(developed, 2), clone(developed, 2)
+    a.compile()
+    assert a.steps == b.steps and a.time == b.time
+    for name in ("x", "v", "w", "f", "tq", "nb_hist", "ident"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    a.choice.forced = b.choice.forced = True
+    a.advance(500)
+    b.advance(500)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w)

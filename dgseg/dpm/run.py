@@ -119,6 +119,7 @@ def simulate(
         overlap_limit=d["overlap_limit"],
         base=base,
     )
+    sim.compile()  # the one-off kernel compilation belongs to the set-up, not the run's rate
     setup = time.perf_counter() - setup0
     nb = sim.n - sim.nflow
     if not quiet:

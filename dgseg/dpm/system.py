@@ -305,58 +305,77 @@ class Simulation:
         self._forces(0.0)
 
     # -- stepping ------------------------------------------------------------------------------
+    def _kernel_args(self, nsteps: int) -> tuple:
+        """The arguments of ``kernels.advance`` / ``advance_team`` for ``nsteps`` steps."""
+        return (
+            nsteps,
+            self.dt,
+            self.x,
+            self.v,
+            self.w,
+            self.f,
+            self.tq,
+            self.fbuf,
+            self.tbuf,
+            self.rad,
+            self.sp,
+            self.mass,
+            self.invm,
+            self.invI,
+            self.nflow,
+            self.g,
+            self.Lx,
+            self.Ly,
+            self.zwall,
+            self.KN,
+            self.GN,
+            self.KT,
+            self.GT,
+            self.mu,
+            self.skin,
+            self.csize,
+            self.nb_start,
+            self.nb_j,
+            self.nb_hist,
+            self.tmp_start,
+            self.tmp_j,
+            self.tmp_hist,
+            self.hw,
+            self.ident,
+            self.sort_by_cell,
+            self.xref,
+            self.chunk_f,
+            self.pc,
+            self.cmax,
+            self.cwho,
+            self.overlap_limit,
+            self.sync,
+            self.istate,
+            self.fstate,
+        )
+
+    def compile(self) -> None:
+        """Compile (or load from the cache) the stepping kernels this run will use, without
+        taking a step, so that a timed run does not count the one-off compilation (about 15 s
+        for one thread and 14 s more for the team on a fresh install)."""
+        self.sync[:] = 0
+        kernels.advance(*self._kernel_args(0))
+        if self.threads > 1 and self.team:
+            numba.set_num_threads(self.threads)
+            self.sync[:] = 0
+            kernels.advance_team(*self._kernel_args(0))
+            if self.sync[sync.PRESENT] >= sync.ABORTED:
+                self.team = False
+                self.team_aborts += 1
+        self.sync[:] = 0
+
     def advance(self, nsteps: int) -> None:
         """Advance ``nsteps`` steps of dt; raise ``BlowUp`` (state kept as reached) on failure."""
         left = int(nsteps)
         while left > 0:
             team = self.threads > 1 and self.team and self.choice.pick()
             n = min(left, self.choice.slice_steps) if self.threads > 1 else left
-            args = (
-                n,
-                self.dt,
-                self.x,
-                self.v,
-                self.w,
-                self.f,
-                self.tq,
-                self.fbuf,
-                self.tbuf,
-                self.rad,
-                self.sp,
-                self.mass,
-                self.invm,
-                self.invI,
-                self.nflow,
-                self.g,
-                self.Lx,
-                self.Ly,
-                self.zwall,
-                self.KN,
-                self.GN,
-                self.KT,
-                self.GT,
-                self.mu,
-                self.skin,
-                self.csize,
-                self.nb_start,
-                self.nb_j,
-                self.nb_hist,
-                self.tmp_start,
-                self.tmp_j,
-                self.tmp_hist,
-                self.hw,
-                self.ident,
-                self.sort_by_cell,
-                self.xref,
-                self.chunk_f,
-                self.pc,
-                self.cmax,
-                self.cwho,
-                self.overlap_limit,
-                self.sync,
-                self.istate,
-                self.fstate,
-            )
+            args = self._kernel_args(n)
             self.sync[:] = 0
             t0 = time.perf_counter()
             if team:
