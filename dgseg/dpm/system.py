@@ -358,16 +358,23 @@ class Simulation:
         """Compile (or load from the cache) the stepping kernels this run will use, without
         taking a step, so that a timed run does not count the one-off compilation (about 15 s
         for one thread and 14 s more for the team on a fresh install)."""
-        self.sync[:] = 0
-        kernels.advance(*self._kernel_args(0))
+        args = self._kernel_args(0)
+        kernels.advance(*args)
         if self.threads > 1 and self.team:
-            numba.set_num_threads(self.threads)
-            self.sync[:] = 0
-            kernels.advance_team(*self._kernel_args(0))
-            if self.sync[sync.PRESENT] >= sync.ABORTED:
-                self.team = False
-                self.team_aborts += 1
+            self._run_team(args)
+
+    def _run_team(self, args: tuple) -> bool:
+        """``kernels.advance_team(*args)``; False (and the team given up for good) when its
+        threads did not all start (OMP_DYNAMIC, a thread limit): then nothing was done."""
+        numba.set_num_threads(self.threads)
         self.sync[:] = 0
+        kernels.advance_team(*args)
+        if self.sync[sync.PRESENT] < sync.ABORTED:
+            return True
+        self.team = False
+        self.team_aborts += 1
+        self.sync[:] = 0
+        return False
 
     def advance(self, nsteps: int) -> None:
         """Advance ``nsteps`` steps of dt; raise ``BlowUp`` (state kept as reached) on failure."""
@@ -376,19 +383,11 @@ class Simulation:
             team = self.threads > 1 and self.team and self.choice.pick()
             n = min(left, self.choice.slice_steps) if self.threads > 1 else left
             args = self._kernel_args(n)
-            self.sync[:] = 0
             t0 = time.perf_counter()
-            if team:
-                numba.set_num_threads(self.threads)
-                kernels.advance_team(*args)
-                if self.sync[sync.PRESENT] >= sync.ABORTED:
-                    # the threads did not all start (OMP_DYNAMIC, a thread limit): nothing was
-                    # done; the same chunks on this thread give the same numbers
-                    self.team = team = False
-                    self.team_aborts += 1
-                    self.sync[:] = 0
-                    kernels.advance(*args)
-            else:
+            # a team that could not start did nothing: the same chunks on this thread give the
+            # same numbers
+            team = team and self._run_team(args)
+            if not team:
                 kernels.advance(*args)
             status, done, who, nreb = (int(q) for q in self.istate[:4])
             if self.threads > 1:
