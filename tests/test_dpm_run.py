@@ -7,6 +7,7 @@ import math
 
 import h5py
 import meshio
+import numba
 import numpy as np
 import pytest
 
@@ -341,3 +342,15 @@ def test_snapshot_rows_follow_particles(tiny):
             for axis, length in ((0, SMALL["box"][0]), (1, SMALL["box"][1])):
                 d[:, axis] -= length * np.rint(d[:, axis] / length)
             assert np.abs(d).max() < 0.5 * 0.25**2 + 0.2
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+def test_team_fraction_reports_the_team_steps(tmp_path):
+    """With 2 threads the first slice always runs as a team (nothing is measured yet), and the
+    JSON's team_fraction is the share of the steps the team ran: a whole number of steps, at
+    least that first slice (one save interval of 500 steps here), at most all of them."""
+    res = run_dpm_case(doc("two", threads=2, end=0.5), tmp_path, quiet=True)
+    assert res["threads"] == 2
+    team_steps = res["team_fraction"] * res["steps"]
+    assert team_steps == pytest.approx(round(team_steps), abs=1e-6)
+    assert 500 <= round(team_steps) <= res["steps"]
