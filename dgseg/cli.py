@@ -12,16 +12,9 @@ import signal
 import sys
 from pathlib import Path
 
-from . import __version__
+from . import __version__, interrupt
 from .errors import CaseError
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, turned into an exception so outputs are finalized like for Ctrl-C."""
-
-
-def _on_sigterm(signum, frame):  # pragma: no cover - exercised in a subprocess test
-    raise Terminated()
+from .interrupt import Terminated
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -122,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    old = signal.signal(signal.SIGTERM, _on_sigterm)
+    old = {s: signal.getsignal(s) for s in interrupt.SIGNALS}
+    interrupt.install()
     try:
         return cmd_run(args) if args.command == "run" else cmd_plot(args)
     except CaseError as e:
@@ -149,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         raise
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 if __name__ == "__main__":  # pragma: no cover

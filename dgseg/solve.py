@@ -32,7 +32,8 @@ from .dg.semidiscretisation import Column1D, Section2D
 from .dg.tables import eval_basis, gauss, tables_1d, tables_2d
 from .dg.timestepping import Callback, SolverDiverged, State, integrate
 from .errors import CaseError
-from .io.xdmf import XdmfSeriesWriter, atomic_write_text, signals_deferred
+from .interrupt import deferred
+from .io.xdmf import XdmfSeriesWriter, atomic_write_text
 from .physics import bagnold_S, make_flux, make_velocity
 
 Array = np.ndarray
@@ -309,7 +310,7 @@ class SaveCallback(Callback):
 
     def _save(self, state: State) -> None:
         # the step and its record for the JSON together: an interrupt cannot fall in between
-        with signals_deferred():
+        with deferred():
             self.writer.write_step(
                 state.t, {"phi": self.omesh.values(state.U)}, {"coefficients": state.U}
             )

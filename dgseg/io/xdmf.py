@@ -26,36 +26,20 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from xml.sax.saxutils import escape
 
 import h5py
 import numpy as np
 
+from ..interrupt import deferred
+
 Array = np.ndarray
 
 COPY_LIMIT_BYTES = 512 * 2**20
 
 XDMF_CELL = {3: "Triangle", 4: "Quadrilateral", 2: "Polyline", 1: "Polyvertex"}
-
-
-@contextmanager
-def signals_deferred() -> Iterator[None]:
-    """Hold SIGINT/SIGTERM while the block runs (a write is never cut in half)."""
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
-    except (AttributeError, ValueError):  # not the main thread / not POSIX
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -88,7 +72,7 @@ class XdmfSeriesWriter:
         if restart:
             self._reopen()
             return
-        with signals_deferred(), h5py.File(self.h5_path, "w") as f:
+        with deferred(), h5py.File(self.h5_path, "w") as f:
             f["mesh/points"] = self.points
             f["mesh/cells"] = self.cells
             f.create_dataset("time", shape=(0,), maxshape=(None,), dtype=float)
@@ -117,7 +101,7 @@ class XdmfSeriesWriter:
                 ds.resize((i + 1,))
                 ds[i] = t
 
-        with signals_deferred():
+        with deferred():
             self._update(append)
             self.steps.append((float(t), sorted(fields)))
             self._write_xdmf()
@@ -156,7 +140,7 @@ class XdmfSeriesWriter:
                             del f[f"{group}/{i:06d}"]
                 f["time"].resize((nsteps,))
 
-        with signals_deferred():
+        with deferred():
             self._update(cut)
             self.steps = self.steps[:nsteps]
             self._write_xdmf()
