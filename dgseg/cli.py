@@ -74,8 +74,8 @@ def _summary_line(summary: dict) -> str:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``dgseg run``: validate, then dispatch on the case's kind."""
+    from .api import run_case
     from .case import Case
-    from .solve import run_case
 
     case = Case.from_toml(args.case)
     outdir = Path(args.outdir)
@@ -97,13 +97,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """``dgseg plot``: the figures of a case from its outputs."""
+    from .api import plot
     from .case import Case
-    from .figures import plot_case
 
     case = Case.from_toml(args.case)
-    if case.kind in ("dpm", "sweep"):
-        raise CaseError("kind", case.kind, "figures of particle runs are written by dgseg run")
-    for res in plot_case(case, Path(args.outdir)):
+    for res in plot(case, Path(args.outdir)):
         print(f"dgseg: wrote {res['path']}")
     return 0
 

@@ -20,8 +20,13 @@ import h5py
 import numpy as np
 
 from .case import Case
+from .dg.fields import evaluate, midpoint_grid
 from .errors import CaseError
+from .physics import make_velocity
 from .plots import exact_overlay, plot_field, plot_figure1
+from .runs.compose import build_semidiscretisation
+from .runs.exact import exact_at, exact_solution
+from .runs.steady import run_steady
 
 Array = np.ndarray
 
@@ -42,8 +47,6 @@ def _pick(times: Array, wanted: list[float]) -> list[int]:
 
 def sampling_grid(semi, per_element: int) -> tuple[Array | None, Array]:
     """Cell centres of a grid with ``per_element`` cells per element edge (1-D x, z arrays)."""
-    from .solve import midpoint_grid
-
     return midpoint_grid(semi, per_element)
 
 
@@ -74,9 +77,6 @@ def _exact_lines(case: Case, x: Array) -> dict | None:
         return None
     if case.flow.shear_rate != "constant":
         return march_lines(case, x)
-    from .exact_run import exact_solution
-    from .physics import make_velocity
-
     velocity = make_velocity(case.flow.velocity, case.flow.alpha)
     sol = exact_solution(case)
     return exact_overlay(sol, x, velocity, fan_edges=case.inflow.kind != "homogeneous")
@@ -86,8 +86,6 @@ def march_lines(case: Case, x: Array) -> dict:
     """A contour of the x-marched steady state (``time.mode = "steady"``), as a reference line:
     homogeneous inflow, the lower shock (lowest height where phi falls below (1 + phi0) / 2);
     graded inflow, the middle of the fan (highest height where phi is below 1/2)."""
-    from .steady import run_steady
-
     res = run_steady(case.replace({"time.mode": "steady"}), write=False, quiet=True)
     z = np.linspace(0.0, 1.0, 2001)
     X, Z = np.meshgrid(x, z)
@@ -115,8 +113,6 @@ def _title(case: Case, when: str) -> str:
 
 
 def _plot_dg_fields(case: Case, outdir: Path, plot: dict) -> list[dict[str, Any]]:
-    from .solve import build_semidiscretisation, evaluate
-
     h5 = outdir / f"{case.name}.h5"
     times = _steps(h5)
     semi = build_semidiscretisation(case)
@@ -160,8 +156,6 @@ def _plot_dg_fields(case: Case, outdir: Path, plot: dict) -> list[dict[str, Any]
 
 
 def _plot_exact_field(case: Case, outdir: Path, plot: dict) -> list[dict[str, Any]]:
-    from .exact_run import exact_at
-
     if case.scene == "z":
         t = np.linspace(0.0, case.time.end, 201)
         z = (np.arange(4 * case.mesh.nz) + 0.5) / (4 * case.mesh.nz)

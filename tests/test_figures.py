@@ -8,10 +8,10 @@ import pytest
 
 import dgseg
 from dgseg.cli import main
+from dgseg.dg.fields import evaluate
 from dgseg.exact import HomogeneousInflow
 from dgseg.figures import plot_case, sampling_grid
 from dgseg.physics import LinearShear, SegregationFlux
-from dgseg.solve import evaluate
 
 CASES = Path(__file__).parents[1] / "cases"
 

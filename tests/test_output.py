@@ -11,8 +11,8 @@ import pytest
 from conftest import column_case, section_case
 
 import dgseg
+from dgseg.dg.fields import output_mesh
 from dgseg.io.xdmf import read_series
-from dgseg.solve import output_mesh
 
 REQUIRED_JSON = {
     "version",
@@ -122,7 +122,7 @@ def test_exact_kind_writes_same_outputs(tmp_path):
         "inflow": {"phi0": 0.6},
         "mesh": {"length": 2.0, "nx": 20, "nz": 10},
     }
-    from dgseg.exact_run import run_exact
+    from dgseg.runs.exact import run_exact
 
     res = run_exact(dgseg.Case.from_dict(doc), tmp_path)
     points, cells, times, data = read_series(tmp_path / "ex.xdmf")
@@ -156,19 +156,16 @@ def test_compare_exact_reports_errors_that_fall_with_h():
 def test_progress_lines_name_time_steps_wall_and_time_left():
     import io
 
+    from dgseg.dg.callbacks import ProgressCallback
+    from dgseg.dg.fields import project_initial
     from dgseg.dg.timestepping import integrate
-    from dgseg.solve import (
-        ProgressCallback,
-        build_semidiscretisation,
-        initial_profile,
-        make_limiter,
-        project_initial,
-    )
+    from dgseg.io.progress import Progress
+    from dgseg.runs.compose import build_semidiscretisation, initial_profile, make_limiter
 
     case = column_case(mesh__nz=10, time__end=0.2)
     semi = build_semidiscretisation(case)
     out = io.StringIO()
-    cb = ProgressCallback(0.2, interval=0.0, stream=out, may_stop_early=True)
+    cb = ProgressCallback(Progress(0.2, interval=0.0, stream=out, bound="<="))
     U0 = project_initial(semi, initial_profile(case))
     integrate(U0, 0.0, 0.2, semi.stable_dt(), semi.rhs, make_limiter(case, semi), "ssprk3", [cb])
     last = out.getvalue().strip().splitlines()[-1]

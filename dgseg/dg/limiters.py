@@ -1,4 +1,4 @@
-"""Limiters applied after every Runge-Kutta stage (both preserve cell means, hence mass).
+"""Limiters applied after every Runge-Kutta stage (all preserve cell means, hence mass).
 
 * ``bounds``: the scaling limiter of Zhang & Shu (2010, J. Comput. Phys. 229, 3091): in every
   element whose values at the check points of ``tables.py`` leave [0, 1],
@@ -15,15 +15,48 @@
   the scaled version converges to round-off (1e-15).  At a boundary without neighbour the other
   difference is used twice; at the inflow the inflow data act as the neighbour.  ``M = 0`` is the
   TVD minmod limiter.
+* ``venkat`` (the default of ``solver.limiter``): the smooth slope limiter of Venkatakrishnan
+  (1995), followed by ``bounds``; see "The smooth limiter" below for why it is the default.
+
+All three are chosen in one place, :func:`stage_limiter`, for the column, the section and the
+psi mesh of the x-marching steady mode.
 
 The fast path (``backend = "numba"``, the default of ``kernels.default_backend()``) runs the
 kernels of ``kernels.py`` on C-contiguous float arrays and is the same computation; the bounds
 kernel first skips the elements that a cheap bound (mean plus the sum of the absolute
 non-constant coefficients times the largest basis values) proves to be inside [lo, hi], which
 in a segregated flow is almost all of them.  Other arrays (views) take the numpy path.
+
+The smooth limiter
+------------------
+A smooth slope limiter, so that steady states converge (solver.limiter = "venkat").
+
+The minmod (TVB) limiter above is a non-smooth map of the coefficients.  On some
+steady problems the limited iteration then settles into a limit cycle instead of the steady
+state: figure 2(c) parameters (graded inflow), 50 x 30, p = 1 and alpha = 0.5 stall at a mean
+|d phi/dt| of 6e-5; with alpha = 0 the cell means along the final interface oscillate by 0.05.
+
+Venkatakrishnan (1995, J. Comput. Phys. 118, 120) gave a smooth replacement for the
+Barth-Jespersen bound ``min(1, y)``, which in 1-D is the minmod bound:
+
+    psi(a, b) = (b^2 + eps^2 + 2 a b) / (b^2 + 2 a^2 + a b + eps^2),   eps^2 = (K h)^3,
+
+with ``a = |s|`` the first Legendre moment (face value of the linear part minus the mean) and
+``b`` the room to the neighbouring mean in the slope's direction (``max(0, d sign(s))`` for the
+forward and the backward difference d).  ``psi <= 1``, ``psi a <= b`` for eps = 0 (the moment
+never overshoots a neighbouring mean, as with minmod), ``psi -> 1`` for differences small
+against ``eps`` (smooth regions keep their slopes, like TVB's ``M h^2``), and ``psi`` is smooth,
+so the limited scheme is a smooth map.  Each direction's moment is scaled by its own psi (the
+smaller of the two faces), the higher modes by the smaller over the directions; then the
+bounds limiter keeps [0, 1].  The default K = 5 (``solver.venkat_K``): with K = 1 the two cases
+above converge to 1e-10 (``tests/test_dg_section.py``'s set-up) and so does figure 2(a) on
+80 x 30, but figure 2(a) on 160 x 60 stalls at 1.8e-3; with K = 3 and K = 10 it converges to
+1e-8 by t = 4.3 (eps = (K h)^1.5 must stay above the round-off-level slopes the fine mesh has).
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
@@ -200,40 +233,119 @@ def _ratio(new: Array, old: Array) -> Array:
     return np.clip(r, 0.0, 1.0)
 
 
-def venkat_limiter_1d_fast(U: Array, t: Tables1D, h: float, K: float) -> int | None:
-    """Numba version of ``smooth_limiter.venkat_limiter_1d``; None where it does not apply.
+def venkat_factor(s: Array, dp: Array, dm: Array, eps2: float) -> Array:
+    """The smooth bound ``min(psi(+ face), psi(- face))`` in [0, 1] (module docstring)."""
+    a = np.abs(s)
+    out = np.ones_like(s)
+    sign = np.sign(s)
+    for d in (dp, dm):
+        b = np.maximum(d * sign, 0.0)
+        num = b * b + eps2 + 2.0 * a * b
+        den = b * b + 2.0 * a * a + a * b + eps2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            f = np.where(den > 0.0, num / den, 1.0)
+        np.minimum(out, f, out=out)
+    return np.minimum(out, 1.0)
 
-    ``smooth_limiter.py`` (the numpy reference, not in this module) can call this first and
-    fall back on its own code when it returns None (numpy backend, views, p = 0).
-    """
-    if t.p == 0 or not (_fast(U, None) and U.ndim == 2):
-        return None
-    k = _kernel_tables(t)
-    m = np.empty(U.shape[0])
-    return int(kernels.venkat_1d_kernel(U, k["mean"], k["slope"], k["one"], (K * h) ** 3, m))
+
+def venkat_limiter_1d(U: Array, t: Tables1D, h: float, K: float, backend: str | None = None) -> int:
+    """Smooth slope limiter on (nz, nb) coefficients, in place; returns elements changed."""
+    if t.p == 0:
+        return 0
+    if _fast(U, backend) and U.ndim == 2:
+        k = _kernel_tables(t)
+        m = np.empty(U.shape[0])
+        return int(kernels.venkat_1d_kernel(U, k["mean"], k["slope"], k["one"], (K * h) ** 3, m))
+    m = U @ t.mean
+    s = U @ t.slope
+    dp, dm = _differences(m, 0, None)
+    f = venkat_factor(s, dp, dm, (K * h) ** 3)
+    mean_part = m[:, None] * t.one
+    U[...] = mean_part + f[:, None] * (U - mean_part)  # one direction: slope and higher modes
+    return int(np.count_nonzero(f < 1.0))
 
 
-def venkat_limiter_2d_fast(
-    U: Array, t: Tables2D, hx: float, hz: float, K: float, inflow_means: Array
-) -> int | None:
-    """Numba version of ``smooth_limiter.venkat_limiter_2d``; None where it does not apply."""
-    if t.p == 0 or not (_fast(U, None) and U.ndim == 3):
-        return None
-    k = _kernel_tables(t)
-    m = np.empty(U.shape[:2])
-    gm = np.ascontiguousarray(np.broadcast_to(inflow_means, (U.shape[0],)), dtype=float)
-    return int(
-        kernels.venkat_2d_kernel(
-            U,
-            k["mean"],
-            k["slope_x"],
-            k["slope_z"],
-            k["one"],
-            k["lin_x"],
-            k["lin_z"],
-            (K * hx) ** 3,
-            (K * hz) ** 3,
-            gm,
-            m,
+def venkat_limiter_2d(
+    U: Array,
+    t: Tables2D,
+    hx: float,
+    hz: float,
+    K: float,
+    inflow_means: Array,
+    backend: str | None = None,
+) -> int:
+    """Smooth slope limiter on (nz, nx, nb) coefficients, in place; returns elements changed."""
+    if t.p == 0:
+        return 0
+    if _fast(U, backend) and U.ndim == 3:
+        k = _kernel_tables(t)
+        m = np.empty(U.shape[:2])
+        gm = np.ascontiguousarray(np.broadcast_to(inflow_means, (U.shape[0],)), dtype=float)
+        return int(
+            kernels.venkat_2d_kernel(
+                U,
+                k["mean"],
+                k["slope_x"],
+                k["slope_z"],
+                k["one"],
+                k["lin_x"],
+                k["lin_z"],
+                (K * hx) ** 3,
+                (K * hz) ** 3,
+                gm,
+                m,
+            )
         )
-    )
+    m = U @ t.mean
+    sx = U @ t.slope_x
+    sz = U @ t.slope_z
+    dpx, dmx = _differences(m, 1, inflow_means[:, None])
+    dpz, dmz = _differences(m, 0, None)
+    fx = venkat_factor(sx, dpx, dmx, (K * hx) ** 3)
+    fz = venkat_factor(sz, dpz, dmz, (K * hz) ** 3)
+    theta = np.minimum(fx, fz)
+    mean_part = m[..., None] * t.one
+    lin_x = sx[..., None] * t.lin_x
+    lin_z = sz[..., None] * t.lin_z
+    high = U - mean_part - lin_x - lin_z
+    U[...] = mean_part + fx[..., None] * lin_x + fz[..., None] * lin_z + theta[..., None] * high
+    return int(np.count_nonzero(theta < 1.0))
+
+
+LIMITERS = ("none", "bounds", "tvb", "venkat")
+
+
+def stage_limiter(
+    kind: str,
+    t: Tables1D | Tables2D,
+    h: float | tuple[float, float],
+    *,
+    tvb_M: float = 0.0,
+    venkat_K: float = 5.0,
+    inflow_means: Array | None = None,
+) -> Callable[[Array], int]:
+    """The limiter applied after every Runge-Kutta stage: ``kind`` (one of :data:`LIMITERS`),
+    then the bounds limiter (module docstring); returns a function ``U -> elements changed``.
+
+    ``h`` is the element size of a line mesh (the column, the psi mesh of the steady mode) or
+    ``(hx, hz)`` of the section, whose inflow data ``inflow_means`` (one per row) act as the
+    x-neighbour of the first column of elements.
+    """
+    if kind not in LIMITERS:
+        raise ValueError(f"limiter must be one of {LIMITERS}, not {kind!r}")
+    if kind == "none":
+        return lambda U: 0
+    if kind == "bounds":
+        return lambda U: bounds_limiter(U, t)
+    if isinstance(h, tuple):
+        hx, hz = h
+        if kind == "tvb":
+            return lambda U: (
+                tvb_limiter_2d(U, t, hx, hz, tvb_M, inflow_means) + bounds_limiter(U, t)
+            )
+        return lambda U: (
+            venkat_limiter_2d(U, t, hx, hz, venkat_K, inflow_means) + bounds_limiter(U, t)
+        )
+    if kind == "tvb":
+        return lambda U: tvb_limiter_1d(U, t, h, tvb_M) + bounds_limiter(U, t)
+    return lambda U: venkat_limiter_1d(U, t, h, venkat_K) + bounds_limiter(U, t)

@@ -11,24 +11,24 @@ extra here.
 
 The marched solution is sampled at the Gauss points in x of the case's 2-D mesh (the march lands
 on them) and L2-projected onto the same Q_p elements, (nz, nx, nb) coefficients, so that
-:meth:`dgseg.solve.Result.phi_at_points`, the XDMF/HDF5 writer and whatever reads a
+:meth:`dgseg.io.outputs.Result.phi_at_points`, the XDMF/HDF5 writer and whatever reads a
 time-dependent run work unchanged.  The projection of a shock overshoots; the Zhang-Shu scaling
 (which keeps the cell means) brings it back into [0, 1] as the time-dependent run's limiter does.
 
-Outputs are those of ``dgseg.solve.run`` with one step (written at time 0.0, as the exact steady
-solutions of ``dgseg.exact_run`` are): ``NAME.xdmf``, ``NAME.h5`` (``raw/000000/coefficients``
-plus the march itself: ``psi_faces``, ``march_x``, ``march_coefficients``) and ``NAME.json``
-with every key ``run`` writes.  Their steady-mode meaning: ``steps``/``rhs_evaluations`` count
-x-steps, ``final_time`` is 0.0, ``mass_balance`` is ``|int phi dpsi (x = L) - int phi dpsi
-(x = 0)|`` relative (the species-1 flux, conserved by the march), ``mass_initial = mass_final``
-is ``int phi dx dz`` of the projection and ``boundary_inflow = 0`` (no time elapses), so a
-transient ``--restart`` from a steady output keeps a consistent balance; ``steady_rate`` is
-None (no time step) and ``residual_2d`` the mean |d phi/dt| of the 2-D scheme at the projection.
+Outputs are those of the transient run (``runs/transient.py``) with one step (written at time
+0.0, as the exact steady solutions of ``runs/exact.py`` are): ``NAME.xdmf``, ``NAME.h5``
+(``raw/000000/coefficients`` plus the march itself: ``psi_faces``, ``march_x``,
+``march_coefficients``) and ``NAME.json`` with every key the transient run writes.  Their
+steady-mode meaning: ``steps``/``rhs_evaluations`` count x-steps, ``final_time`` is 0.0,
+``mass_balance`` is ``|int phi dpsi (x = L) - int phi dpsi (x = 0)|`` relative (the species-1
+flux, conserved by the march), ``mass_initial = mass_final`` is ``int phi dx dz`` of the
+projection and ``boundary_inflow = 0`` (no time elapses), so a transient ``--restart`` from a
+steady output keeps a consistent balance; ``steady_rate`` is None (no time step) and
+``residual_2d`` the mean |d phi/dt| of the 2-D scheme at the projection.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -39,25 +39,19 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .case import Case
-from .dg.limiters import bounds_limiter
-from .dg.marching import PsiMarch1D, graded_faces, mapped_faces, uniform_faces
-from .dg.semidiscretisation import Section2D
-from .dg.tables import _quad_element, eval_basis, gauss, tables_1d
-from .dg.timestepping import Callback, State, integrate
-from .errors import CaseError
-from .io.xdmf import XdmfSeriesWriter, atomic_write_text
-from .solve import (
-    Result,
-    build_semidiscretisation,
-    inflow_profile,
-    machine_info,
-    mass,
-    output_mesh,
-    phi_range,
-    prepare_outdir,
-)
+from ..case import Case
+from ..dg.callbacks import ProgressCallback, StationsCallback, admissibility_check
+from ..dg.fields import eval_basis_1d, eval_basis_2d, mass, output_mesh, phi_range
+from ..dg.limiters import bounds_limiter
+from ..dg.marching import PsiMarch1D, graded_faces, mapped_faces, uniform_faces
+from ..dg.semidiscretisation import Section2D
+from ..dg.tables import gauss, tables_1d
+from ..dg.timestepping import Callback, integrate
+from ..errors import CaseError
+from ..io.outputs import Result, new_summary, prepare_outdir, write_summary
+from ..io.progress import Progress
+from ..io.xdmf import XdmfSeriesWriter
+from .compose import build_semidiscretisation, inflow_profile, limiter_for
 
 Array = np.ndarray
 
@@ -79,45 +73,6 @@ class March:
     wall: float
     flux_in: float
     flux_out: float
-
-
-class _Stations(Callback):
-    """Make the march land on the stations and keep the state there."""
-
-    def __init__(self, xs: Array) -> None:
-        self.xs = np.asarray(xs, dtype=float)
-        self.i = 0
-        self.states: list[Array] = []
-
-    def next_time(self, state: State) -> float:  # noqa: D102
-        return float(self.xs[self.i]) if self.i < self.xs.size else math.inf
-
-    def after_step(self, state: State, U_old: Array) -> bool:  # noqa: D102
-        while self.i < self.xs.size and state.t >= self.xs[self.i] * (1.0 - 1e-13):
-            self.states.append(state.U.copy())
-            self.i += 1
-        return False
-
-
-class _Progress(Callback):
-    """Print x, steps and wall time every few seconds."""
-
-    def __init__(self, length: float, interval: float = 2.0) -> None:
-        self.length = length
-        self.interval = interval
-        self.last = time.perf_counter()
-
-    def after_step(self, state: State, U_old: Array) -> bool:  # noqa: D102
-        now = time.perf_counter()
-        if now - self.last >= self.interval:
-            self.last = now
-            print(
-                f"  x = {state.t:.4g} / {self.length:.4g}  steps {state.step}"
-                f"  wall {state.wall:.1f} s",
-                file=sys.stderr,
-                flush=True,
-            )
-        return False
 
 
 def psi_discretisation(
@@ -166,23 +121,7 @@ def march_limiter(case: Case, march: PsiMarch1D):
     on the mapped mesh, where neighbouring means differ as much as in the 2-D solver's z
     direction, and the element length on the uniform one.
     """
-    from .solve import line_limiter
-
-    return line_limiter(case, march.tables, 1.0 / march.n)
-
-
-def _admissible(march: PsiMarch1D, limiter: str):
-    def check(U: Array) -> str:
-        if not np.all(np.isfinite(U)):
-            return "the solution is not finite (NaN/Inf): reduce solver.cfl"
-        if limiter == "none":
-            return ""
-        m = march.means(U)
-        if m.min() < -1e-10 or m.max() > 1.0 + 1e-10:
-            return f"a cell mean left [0, 1] ({m.min():.3g}, {m.max():.3g}): reduce solver.cfl"
-        return ""
-
-    return check
+    return limiter_for(case, march.tables, 1.0 / march.n)
 
 
 def march_x(
@@ -204,10 +143,10 @@ def march_x(
     dx = case.solver.cfl * march.stable_dx()
     if not math.isfinite(dx):  # no segregation: phi(x, psi) = phi_in(psi)
         dx = case.mesh.length
-    rec = _Stations(stations)
+    rec = StationsCallback(stations)
     callbacks: list[Callback] = [rec]
     if not quiet:
-        callbacks.append(_Progress(case.mesh.length))
+        callbacks.append(ProgressCallback(Progress(case.mesh.length, label="x")))
     t0 = time.perf_counter()
     final = integrate(
         U0,
@@ -218,7 +157,7 @@ def march_x(
         limit,
         case.solver.integrator,
         callbacks,
-        admissible=_admissible(march, case.solver.limiter),
+        admissible=admissibility_check(march.means, case.solver.limiter),
     )
     wall = time.perf_counter() - t0
     if len(rec.states) != len(stations):
@@ -261,13 +200,11 @@ def project_to_section(
     mar = m.march
     j = np.clip(np.searchsorted(mar.faces, psi, side="right") - 1, 0, mar.n - 1)
     X = np.clip((psi - mar.psi0[j]) / mar.h[j], 0.0, 1.0)
-    from .dg.tables import _line_element
-
-    V1 = eval_basis(_line_element, mar.tables.p, X[None, :])[0]  # (npts, nb1)
+    V1 = eval_basis_1d(mar.tables.p, X)  # (npts, nb1)
     vals = np.einsum("pb,spb->sp", V1, m.states[:, j, :])  # (nst, npts)
     f = vals.reshape(semi.nx, nqx, semi.nz, nqz).transpose(2, 0, 1, 3)
     f = f.reshape(semi.nz, semi.nx, nqx * nqz)
-    V2 = eval_basis(_quad_element, t.p, np.vstack([np.repeat(sx, nqz), np.tile(sz, nqx)]))[0]
+    V2 = eval_basis_2d(t.p, np.repeat(sx, nqz), np.tile(sz, nqx))
     W = np.repeat(wx, nqz) * np.tile(wz, nqx)
     U = (f * W) @ V2 @ t.Minv
     if limit:
@@ -303,7 +240,7 @@ def run_steady(
         raise CaseError("time.mode", "steady", "only for kind = 'dg', scene = 'xz'")
     start = time.perf_counter()
     outdir = Path(outdir)
-    paths = prepare_outdir(case, outdir, force) if write else {}
+    paths = prepare_outdir(case.name, outdir, force) if write else {}
     semi = build_semidiscretisation(case)
     p = semi.tables.p
     sx, wx, xs = x_quadrature(semi, nqx or max(p + 2, 3))
@@ -312,14 +249,10 @@ def run_steady(
     lo, hi = phi_range(semi, U)
     scale = max(abs(m.flux_in), 1e-300)
     m2d = mass(semi, U)
-    summary: dict[str, Any] = {
-        "version": __version__,
-        "case": case.to_dict(),
-        "status": "completed",
-        "mode": "steady",
-        "dofs": semi.ndofs,
-        "dt": None,
-        "machine": machine_info(),
+    summary: dict[str, Any] = new_summary(
+        case.to_dict(), status="completed", mode="steady", dofs=semi.ndofs, dt=None
+    )
+    summary |= {
         "wall_time": 0.0,
         "march_wall_time": m.wall,
         "steps": m.steps,
@@ -348,7 +281,7 @@ def run_steady(
     if write:
         omesh = output_mesh(semi, case.output.subcells)
         writer = XdmfSeriesWriter(
-            outdir, case.name, omesh.points, omesh.cells, attrs={"dgseg": __version__}
+            outdir, case.name, omesh.points, omesh.cells, attrs={"dgseg": summary["version"]}
         )
         writer.write_step(
             0.0,
@@ -362,11 +295,11 @@ def run_steady(
         )
     summary["wall_time"] = time.perf_counter() - start
     if write:
-        atomic_write_text(paths["json"], json.dumps(summary, indent=2, default=float))
+        write_summary(paths["json"], summary)
     if not quiet:
         print(
             f"  steady: {m.steps} x-steps of {m.dx:.3g} on {m.march.n} psi elements, "
             f"wall {summary['wall_time']:.2f} s",
             file=sys.stderr,
         )
-    return Result(summary, U, semi, case, paths)
+    return Result(summary, paths, U, semi, case)

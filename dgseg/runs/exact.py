@@ -8,19 +8,19 @@ Scene ``z``: the column solution from the initial fill at every output time.
 
 from __future__ import annotations
 
-import json
 import math
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 
-from . import __version__
-from .case import Case
-from .errors import CaseError
-from .exact import (
+from .. import __version__
+from ..case import Case
+from ..dg.fields import evaluate, sample_points
+from ..errors import CaseError
+from ..exact import (
     GradedInflow,
     HomogeneousInflow,
     column_shocks,
@@ -28,8 +28,9 @@ from .exact import (
     field_xz,
     shock_lines_xz,
 )
-from .io.xdmf import XdmfSeriesWriter, atomic_write_text
-from .physics import SegregationFlux, make_velocity
+from ..io.outputs import Result, new_summary, prepare_outdir, write_summary
+from ..io.xdmf import XdmfSeriesWriter
+from ..physics import SegregationFlux, make_velocity
 
 Array = np.ndarray
 
@@ -72,48 +73,25 @@ def _json_lines(lines: dict[str, Array]) -> dict[str, list]:
     return {k: [None if not np.isfinite(v) else float(v) for v in arr] for k, arr in lines.items()}
 
 
-def sample_points(semi, n: int = 6) -> tuple[Array | None, Array, float]:
-    """n (x n) midpoints per element and the weight of each (for L1 norms of any field)."""
-    from .solve import Column1D, midpoint_grid
-
-    x, z = midpoint_grid(semi, n)
-    if isinstance(semi, Column1D):
-        return None, z, semi.h / n
-    X, Z = np.meshgrid(x, z)
-    return X, Z, semi.hx * semi.hz / n**2
-
-
 def errors_against_exact(case: Case, semi, U: Array, t: float) -> dict[str, float]:
     """L1 and max error of a DG state against the exact solution (midpoint sampling, 6 x 6 per
     element: the exact fields are piecewise smooth with shocks, so the sampled L1 error
     converges like the element size)."""
-    from .solve import evaluate
-
     X, Z, w = sample_points(semi)
     err = np.abs(evaluate(semi, U, X, Z) - exact_at(case, t, X, Z))
     return {"l1_error": float(err.sum() * w), "max_error": float(err.max())}
 
 
-@dataclass
-class ExactResult:
-    """Summary (the JSON) and paths of an exact run."""
-
-    summary: dict[str, Any]
-    paths: dict[str, Path] = field(default_factory=dict)
-
-
-def run_exact(case: Case, outdir: str | Path = "out", *, force: bool = False) -> ExactResult:
+def run_exact(case: Case, outdir: str | Path = "out", *, force: bool = False) -> Result:
     """Evaluate a ``kind = "exact"`` case on its mesh and write XDMF/HDF5/JSON."""
-    from .solve import output_paths, prepare_outdir
-
     if case.kind != "exact":
         raise CaseError("kind", case.kind, "run_exact takes kind = 'exact' cases")
     _require_constant_S(case)
     outdir = Path(outdir)
-    paths = prepare_outdir(case, outdir, force)
+    paths = prepare_outdir(case.name, outdir, force)
     start = time.perf_counter()
     nsub = case.output.subcells
-    summary: dict[str, Any] = {"version": __version__, "case": case.to_dict(), "kind": "exact"}
+    summary: dict[str, Any] = new_summary(case.to_dict(), kind="exact")
     if case.scene == "xz":
         sol = exact_solution(case)
         velocity = make_velocity(case.flow.velocity, case.flow.alpha)
@@ -149,14 +127,12 @@ def run_exact(case: Case, outdir: str | Path = "out", *, force: bool = False) ->
         phi_max=float(np.max(writer_last(writer))),
         points=int(pts.shape[0]),
     )
-    atomic_write_text(paths["json"], json.dumps(summary, indent=2))
-    return ExactResult(summary, output_paths(case, outdir))
+    write_summary(paths["json"], summary)
+    return Result(summary, paths, case=case)
 
 
 def writer_last(writer: XdmfSeriesWriter) -> Array:
     """The phi of the last step written (read back from the HDF5 file)."""
-    import h5py
-
     with h5py.File(writer.h5_path, "r") as f:
         return f[f"steps/{len(writer.steps) - 1:06d}/phi"][()]
 

@@ -1,0 +1,193 @@
+"""``[time] mode = "transient"``: the time-dependent run of a ``kind = "dg"`` case.
+
+The semidiscretisation of ``compose`` is advanced by ``dg.timestepping.integrate`` with the
+callbacks of ``dg.callbacks`` around the loop (species-1 balance, saving, steady-state
+detection, progress), and writes ``NAME.xdmf``, ``NAME.h5`` and ``NAME.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from .. import __version__
+from ..case import Case
+from ..dg.callbacks import (
+    BalanceCallback,
+    ProgressCallback,
+    SaveCallback,
+    SteadyStateCallback,
+    admissibility_check,
+)
+from ..dg.fields import mass, output_mesh, phi_range, project_initial
+from ..dg.timestepping import Callback, SolverDiverged, State, integrate
+from ..errors import CaseError
+from ..io.outputs import Result, new_summary, prepare_outdir, write_summary
+from ..io.progress import Progress
+from ..io.xdmf import XdmfSeriesWriter
+from .compose import build_semidiscretisation, initial_profile, make_limiter
+from .exact import errors_against_exact
+
+Array = np.ndarray
+
+
+def output_aligned_step(dt_max: float, every: float) -> float:
+    """The largest step <= dt_max that divides the output interval into whole steps.
+
+    Landing on output times with one short step per interval would change dt every interval;
+    with limiters the fixed point of the fully discrete scheme depends on dt, so each short
+    step kicks a converging steady state (measured on figure 2(a), 80 x 30: the residual jumps
+    from 5e-6 to 8e-4 and the 160 x 60 run never gets below 1.8e-3).  A constant step avoids
+    that and makes a run's result independent of whether it writes outputs.
+    """
+    if not math.isfinite(dt_max):
+        return every
+    return every / math.ceil(every / dt_max * (1.0 - 1e-12))
+
+
+def run_transient(
+    case: Case,
+    outdir: str | os.PathLike = "out",
+    *,
+    force: bool = False,
+    quiet: bool = False,
+    restart: bool = False,
+    write: bool = True,
+) -> Result:
+    """Run a ``kind = "dg"`` case in time and write ``NAME.xdmf``, ``NAME.h5`` and ``NAME.json``.
+
+    ``write = False`` runs in memory only (tests, refinement studies).  ``restart`` continues
+    from the last saved step of an earlier run of the same case in ``outdir``.
+    """
+    outdir = Path(outdir)
+    paths = prepare_outdir(case.name, outdir, force, restart) if write else {}
+    semi = build_semidiscretisation(case)
+    U0 = project_initial(semi, initial_profile(case))
+    t0 = 0.0
+    summary = new_summary(case.to_dict(), status="running", dofs=semi.ndofs, dt=None)
+    omesh = output_mesh(semi, case.output.subcells)
+    callbacks: list[Callback] = []
+    mass0 = mass(semi, U0)
+    inflow_before = 0.0
+    if write:
+        if restart:
+            writer = XdmfSeriesWriter(outdir, case.name, omesh.points, omesh.cells, restart=True)
+            U0, t0, mass0, inflow_before = _restart_state(paths, writer, semi)
+        else:
+            writer = XdmfSeriesWriter(
+                outdir, case.name, omesh.points, omesh.cells, attrs={"dgseg": __version__}
+            )
+
+    dt = output_aligned_step(case.solver.cfl * semi.stable_dt(), case.output.every)
+    summary["dt"] = dt if math.isfinite(dt) else None
+    steady_cb = SteadyStateCallback(semi, case.time.steady_tol)
+    last_saved: dict[str, State] = {}
+
+    def fill_summary(state: State, status: str) -> None:
+        lo, hi = phi_range(semi, state.U)
+        m = mass(semi, state.U)
+        inflow = inflow_before + state.inflow_integral
+        scale = max(abs(mass0), abs(m), abs(inflow), 1e-300)
+        summary.update(
+            status=status,
+            wall_time=state.wall,
+            steps=state.step,
+            rhs_evaluations=state.rhs_evaluations,
+            final_time=state.t,
+            phi_min=lo,
+            phi_max=hi,
+            mass_initial=mass0,
+            mass_final=m,
+            boundary_inflow=inflow,
+            mass_balance=abs(m - mass0 - inflow) / scale,
+            steady=steady_cb.steady,
+            steady_rate=steady_cb.rate if math.isfinite(steady_cb.rate) else None,
+            saved_steps=len(writer.steps) if write else 0,
+        )
+
+    def on_save(state: State) -> None:
+        # a snapshot: the State object itself keeps changing after this step
+        last_saved["s"] = dataclasses.replace(state, U=state.U.copy())
+        fill_summary(state, "running")
+        summary["mass_integral_at_save"] = {
+            "time": state.t,
+            "mass": mass(semi, state.U),
+            "inflow": inflow_before + state.inflow_integral,
+        }
+        write_summary(paths["json"], summary)
+
+    callbacks.append(BalanceCallback(semi, mass0, inflow_before))
+    if write:
+        callbacks.append(SaveCallback(writer, omesh, case.output.every, case.time.end, on_save))
+    callbacks.append(steady_cb)
+    if not quiet:
+        bound = "<=" if case.time.steady_tol > 0.0 else "~"  # a steady stop can come sooner
+        callbacks.append(ProgressCallback(Progress(case.time.end, start=t0, bound=bound)))
+    status = "completed"
+    final: State | None = None
+    try:
+        final = integrate(
+            U0,
+            t0,
+            case.time.end,
+            dt,
+            semi.rhs,
+            make_limiter(case, semi),
+            case.solver.integrator,
+            callbacks,
+            admissible=admissibility_check(lambda U: U @ semi.tables.mean, case.solver.limiter),
+        )
+    except SolverDiverged as e:
+        status = "diverged"
+        summary["message"] = str(e)
+        raise
+    except KeyboardInterrupt:
+        status = "interrupted"
+        raise
+    except Exception as e:  # e.g. a full disk: say so in the JSON, keep what was saved
+        status = "failed"
+        summary["message"] = f"{type(e).__name__}: {e}"
+        raise
+    finally:
+        st = final or last_saved.get("s")
+        if st is not None and write:
+            fill_summary(st, status)
+            if status != "completed":
+                summary["stopped_at"] = st.t
+            try:
+                write_summary(paths["json"], summary)
+            except OSError:
+                pass  # the disk may be full; the HDF5/XDMF files stay consistent
+    if not write:
+        fill_summary(final, status)
+    if case.compare == "exact":
+        summary.update(errors_against_exact(case, semi, final.U, final.t))
+        if write:
+            write_summary(paths["json"], summary)
+    return Result(summary, paths, final.U, semi, case)
+
+
+def _restart_state(paths, writer: XdmfSeriesWriter, semi) -> tuple[Array, float, float, float]:
+    """Coefficients and time of the last saved step of an earlier run, and its mass record."""
+    if not writer.steps:
+        raise CaseError("--restart", str(paths["h5"]), "holds no saved step")
+    last = len(writer.steps) - 1
+    with h5py.File(paths["h5"], "r") as f:
+        U = f[f"raw/{last:06d}/coefficients"][()]
+    if U.shape != semi.shape:
+        raise CaseError(
+            "--restart", str(paths["h5"]), f"was written for another mesh/order {U.shape}"
+        )
+    try:
+        info = json.loads(paths["json"].read_text())
+        rec = info["mass_integral_at_save"]
+        mass0, inflow = info["mass_initial"], rec["inflow"]
+    except (OSError, KeyError, ValueError):
+        mass0, inflow = mass(semi, U), 0.0
+    return U, writer.steps[-1][0], mass0, inflow
