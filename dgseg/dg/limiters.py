@@ -129,6 +129,15 @@ def bounds_limiter(
     return int(bad.sum())
 
 
+def _moment_kernel_2d(kernel, U: Array, t: Tables2D, cx: float, cz: float, inflow_means) -> int:
+    """Run a 2-D slope-limiter kernel (TVB or venkat) with its thresholds ``cx``, ``cz``."""
+    k = _kernel_tables(t)
+    m = np.empty(U.shape[:2])
+    gm = np.ascontiguousarray(np.broadcast_to(inflow_means, (U.shape[0],)), dtype=float)
+    args = (k["mean"], k["slope_x"], k["slope_z"], k["one"], k["lin_x"], k["lin_z"])
+    return int(kernel(U, *args, cx, cz, gm, m))
+
+
 def minmod_tvb(s: Array, dp: Array, dm: Array, Mh2: float) -> Array:
     """``s`` if ``|s| <= M h^2``, else ``minmod(s, dp, dm)`` (Cockburn & Shu 1989)."""
     same = (np.sign(s) == np.sign(dp)) & (np.sign(s) == np.sign(dm))
@@ -190,23 +199,8 @@ def tvb_limiter_2d(
     if t.p == 0:
         return 0
     if _fast(U, backend) and U.ndim == 3:
-        k = _kernel_tables(t)
-        m = np.empty(U.shape[:2])
-        gm = np.ascontiguousarray(np.broadcast_to(inflow_means, (U.shape[0],)), dtype=float)
-        return int(
-            kernels.tvb_2d_kernel(
-                U,
-                k["mean"],
-                k["slope_x"],
-                k["slope_z"],
-                k["one"],
-                k["lin_x"],
-                k["lin_z"],
-                M * hx * hx,
-                M * hz * hz,
-                gm,
-                m,
-            )
+        return _moment_kernel_2d(
+            kernels.tvb_2d_kernel, U, t, M * hx * hx, M * hz * hz, inflow_means
         )
     m = U @ t.mean
     sx = U @ t.slope_x
@@ -278,24 +272,8 @@ def venkat_limiter_2d(
     if t.p == 0:
         return 0
     if _fast(U, backend) and U.ndim == 3:
-        k = _kernel_tables(t)
-        m = np.empty(U.shape[:2])
-        gm = np.ascontiguousarray(np.broadcast_to(inflow_means, (U.shape[0],)), dtype=float)
-        return int(
-            kernels.venkat_2d_kernel(
-                U,
-                k["mean"],
-                k["slope_x"],
-                k["slope_z"],
-                k["one"],
-                k["lin_x"],
-                k["lin_z"],
-                (K * hx) ** 3,
-                (K * hz) ** 3,
-                gm,
-                m,
-            )
-        )
+        eps2x, eps2z = (K * hx) ** 3, (K * hz) ** 3
+        return _moment_kernel_2d(kernels.venkat_2d_kernel, U, t, eps2x, eps2z, inflow_means)
     m = U @ t.mean
     sx = U @ t.slope_x
     sz = U @ t.slope_z
