@@ -26,3 +26,11 @@ def unknown_key_error(key: str, valid: Iterable[str]) -> CaseError:
     near = difflib.get_close_matches(key.rsplit(".", 1)[-1], valid, n=1)
     hint = f"did you mean '{near[0]}'? " if near else ""
     return CaseError(key, "<unknown key>", f"{hint}allowed keys here: {', '.join(valid)}")
+
+
+class RunStopped(RuntimeError):
+    """A run that started but could not go on (the DG solver diverged, a DEM contact blew up).
+
+    The CLI prints ``str(err)`` as one line and exits with status 1; every output step saved
+    before the stop stays readable.
+    """
