@@ -20,8 +20,9 @@ means below ``steady_tol = 1e-8``; the continuous TVB limiter converges to round
 * ``steady-mode/*``: ``[time] mode = "steady"`` (x-marching, ``dgseg/steady.py``) when it exists.
 
 Reported: wall time of the run, RHS evaluations (x-steps' RHS for the steady mode), steps, the
-final time, the L1 error against ``dgseg.exact.HomogeneousInflow`` (so that equal answers are
-compared) and the speed-up over the numpy backend.  Writes
+final time, the L1 error against ``dgseg.exact.HomogeneousInflow``
+(``dgseg.problems.l1_error_section``, so that equal answers are compared) and the speed-up over
+the numpy backend.  Writes
 benchmarks/results/time_to_answer{,_quick}.{json,png}.
 """
 
@@ -35,31 +36,12 @@ import pathlib
 import time
 
 import _common as C  # noqa: I001  (pins BLAS threads before numpy is imported)
-import numpy as np
 
 import dgseg
 from dgseg.dg import kernels
-from dgseg.exact import HomogeneousInflow, field_xz
-from dgseg.physics import LinearShear, SegregationFlux
+from dgseg.problems import l1_error_section
 
 FIG2A = C.ROOT / "cases" / "fig2a-homogeneous-simple-shear.toml"
-
-
-def l1_error(case, res, n: int = 6) -> float:
-    """int |phi_h - phi| over [0, L] x [0, 1], n x n midpoints per element, row by row."""
-    semi = res.semi
-    sol = HomogeneousInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
-    s = (np.arange(n) + 0.5) / n
-    x = (semi.x0[:, None] + semi.hx * s).ravel()
-    err = 0.0
-    for j in range(semi.nz):
-        X, Z = np.meshgrid(x, semi.z0[j] + semi.hz * s)
-        err += float(
-            np.abs(
-                res.phi_at_points(X, Z) - field_xz(X, Z, sol, LinearShear(case.flow.alpha))
-            ).sum()
-        )
-    return err * semi.length / (x.size * n * semi.nz)
 
 
 @contextlib.contextmanager
@@ -114,7 +96,7 @@ def run_one(case, label: str, backend: str, threads: int, patch: bool = False) -
         "steady": s.get("steady"),
         "steady_rate": s.get("steady_rate"),
         "mass_balance": s.get("mass_balance"),
-        "l1_error": l1_error(case, res),
+        "l1_error": l1_error_section(case, res),
         "wall_per_rhs": s["wall_time"] / max(s["rhs_evaluations"], 1),
         "dofs": res.semi.ndofs,
     }

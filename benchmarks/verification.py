@@ -9,7 +9,11 @@ tests/test_dg_*.py, printed as tables and written to benchmarks/results/verifica
 2. Chute section (scene xz), figure 2(a) parameters on [0, 1.4] x [0, 1], steady state:
    psi1, psi2 (before x_s) and psi3 (after) heights, error in units of h; x_s from the
    intersection of the fitted shock lines, in units of the element length; L1 error and orders.
-3. Smooth column (tests/test_dg_smooth.py's problem): L1 errors and observed orders, p = 0..3.
+3. Smooth column (``dgseg.problems.smooth_run``, also tests/test_dg_smooth.py's problem): L1
+   errors and observed orders, p = 0..3.
+
+The problems and their exact solutions are ``dgseg.problems``'.  Writes
+benchmarks/results/verification{,_quick}.json (or into ``--outdir``).
 """
 
 from __future__ import annotations
@@ -22,17 +26,20 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
-
-from conftest import column_case, l1_error_column, observed_orders  # noqa: E402
-from test_dg_column import crossing  # noqa: E402
-from test_dg_section import crossings_in_z, exact_solution, l1_error, steady  # noqa: E402
-from test_dg_smooth import exact as smooth_exact  # noqa: E402
-from test_dg_smooth import smooth_run  # noqa: E402
-
-import dgseg  # noqa: E402
-from dgseg.exact import column_shocks, column_solution  # noqa: E402
-from dgseg.physics import LinearShear, SegregationFlux  # noqa: E402
+import dgseg
+from dgseg.exact import column_solution
+from dgseg.physics import SegregationFlux
+from dgseg.problems import (
+    column_case,
+    column_shock_heights,
+    l1_error_column,
+    l1_error_section,
+    observed_orders,
+    section_shock_lines,
+    section_steady,
+    smooth_exact,
+    smooth_run,
+)
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -48,19 +55,8 @@ def column_shock_errors(nz=100):
                 worst = 0.0
                 for frac in (0.3, 0.7):
                     t = frac * t_s
-                    c = column_case(
-                        mixture__size_ratio=k,
-                        initial__phi=phi0,
-                        mesh__nz=nz,
-                        solver__order=order,
-                        time__end=t,
-                    )
-                    res = dgseg.run(c, write=False, quiet=True)
-                    phi = res.phi_at_points(None, z)
-                    ex = column_shocks(t, 1.0, SegregationFlux(k), phi0)
-                    lo = crossing(z, phi, 0.5 * (1 + phi0))[0]
-                    up = crossing(z, phi, 0.5 * phi0)[0]
-                    worst = max(worst, abs(lo - ex["psi1"]) / h, abs(up - ex["psi2"]) / h)
+                    _, lo, up, ex = column_shock_heights(k, phi0, nz, order, t, z)
+                    worst = max(worst, abs(lo[0] - ex["psi1"]) / h, abs(up[0] - ex["psi2"]) / h)
                 rows.append({"p": order, "phi0": phi0, "k": k, "max_shock_error_h": worst})
     return rows
 
@@ -91,39 +87,24 @@ def column_l1(order, ns=(25, 50, 100, 200)):
 def section(alpha, meshes):
     out = {"alpha": alpha, "meshes": meshes, "l1": [], "wall": [], "rhs": []}
     for nx, nz in meshes:
-        case, res = steady(alpha, nx, nz)
-        out["l1"].append(l1_error(case, res))
+        case, res = section_steady(alpha, nx, nz)
+        out["l1"].append(l1_error_section(case, res))
         out["wall"].append(res.summary["wall_time"])
         out["rhs"].append(res.summary["rhs_evaluations"])
     out["orders"] = observed_orders([1 / nz for _, nz in meshes], out["l1"]).tolist()
     # shock positions on the finest mesh
-    sol = exact_solution(case)
-    vel = LinearShear(alpha)
-    hx, hz = case.mesh.length / nx, 1.0 / nz
-    phi0 = case.inflow.phi0
-    z = np.linspace(0.5 * hz, 1 - 0.5 * hz, 3000)
-    xs = np.linspace(0.15, 0.8, 12) * sol.x_s
-    e1, e2, p1, p2 = [], [], [], []
-    for x in xs:
-        lo = crossings_in_z(res, x, 0.5 * (1 + phi0), z)[0]
-        up = crossings_in_z(res, x, 0.5 * phi0, z)[0]
-        e1.append(abs(lo - vel.z_of_psi(sol.psi1(x))) / hz)
-        e2.append(abs(up - vel.z_of_psi(sol.psi2(x))) / hz)
-        p1.append(vel.psi(lo))
-        p2.append(vel.psi(up))
-    a1, a2 = np.polyfit(xs, p1, 1), np.polyfit(xs, p2, 1)
-    x_s = (a2[1] - a1[1]) / (a1[0] - a2[0])
-    e3 = [
-        abs(crossings_in_z(res, x, 0.5, z)[0] - vel.z_of_psi(phi0)) / hz
-        for x in np.linspace(1.1 * sol.x_s, case.mesh.length - hx, 5)
-    ]
+    lines = section_shock_lines(case, res)
+    hx, hz = lines["hx"], lines["hz"]
+    e1 = [abs(c[0] - z1) / hz for c, z1 in zip(lines["low"], lines["z1"], strict=True)]
+    e2 = [abs(c[0] - z2) / hz for c, z2 in zip(lines["up"], lines["z2"], strict=True)]
+    e3 = [abs(c[0] - lines["z3"]) / hz for c in lines["interface"]]
     out.update(
         psi1_error_h=max(e1),
         psi2_error_h=max(e2),
         psi3_error_h=max(e3),
-        x_s=x_s,
-        x_s_exact=sol.x_s,
-        x_s_error_hx=abs(x_s - sol.x_s) / hx,
+        x_s=lines["x_s"],
+        x_s_exact=lines["x_s_exact"],
+        x_s_error_hx=abs(lines["x_s"] - lines["x_s_exact"]) / hx,
     )
     return out
 
@@ -151,6 +132,7 @@ def smooth():
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--outdir", default=None, help="output directory (default benchmarks/results)")
     args = ap.parse_args(argv)
     out: dict = {}
     out["column_shocks"] = column_shock_errors(40 if args.quick else 100)
@@ -191,9 +173,10 @@ def main(argv=None) -> int:
     from dgseg.solve import machine_info
 
     out["machine"] = machine_info()
-    RESULTS.mkdir(exist_ok=True)
+    outdir = RESULTS if args.outdir is None else Path(args.outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
     name = "verification_quick.json" if args.quick else "verification.json"
-    (RESULTS / name).write_text(json.dumps(out, indent=1))
+    (outdir / name).write_text(json.dumps(out, indent=1))
     return 0
 
 

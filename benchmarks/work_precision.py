@@ -5,7 +5,7 @@
 
 Problems (exact solutions from ``dgseg.exact`` are the oracle):
 
-* ``smooth``: the column from a smooth normally graded profile (``tests/test_dg_smooth.py``):
+* ``smooth``: the column from a smooth normally graded profile (``dgseg.problems.smooth_run``):
   ``phi(0, z) = sigma((z - 0.3) / 0.4)``, k = 2, S = 1, t = 0.15, bounds limiter; exact solution by
   characteristics.  CFL 0.9 (0.3 for p = 3, so the RK3 time error stays below the space error).
 * ``shocks``: the column from a uniform ``phi0 = 0.3 + 0.05 sqrt(2)`` (k = 2, S = 1; irrational
@@ -15,7 +15,8 @@ Problems (exact solutions from ``dgseg.exact`` are the oracle):
 * ``xz``: figure 2(a) (``cases/fig2a-homogeneous-simple-shear.toml`` as shipped: length 4, its
   limiter) run from the fill to its steady state (``steady_tol = 1e-8``, at most to t = 20; runs
   that stop there are flagged ``steady: false``), compared with
-  ``HomogeneousInflow`` through ``field_xz`` and ``LinearShear``.  Meshes (16 x 6) 2^k, the
+  ``HomogeneousInflow`` through ``field_xz`` and ``LinearShear``
+  (``dgseg.problems.l1_error_section``).  Meshes (16 x 6) 2^k, the
   aspect of 160 x 60.
 
 Cost is the CPU time of the run (one thread, so on an idle core it is the wall time; on the
@@ -30,72 +31,43 @@ benchmarks/results/work_precision{,_quick}.{json,png}.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import math
 import pathlib
-import sys
 import time
 
 import _common as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 import numpy as np
 
 import dgseg
-from dgseg.dg.timestepping import integrate
-from dgseg.exact import HomogeneousInflow, column_solution, field_xz
-from dgseg.physics import LinearShear, SegregationFlux
-from dgseg.solve import build_semidiscretisation, make_limiter, project_initial
+from dgseg.exact import column_solution
+from dgseg.physics import SegregationFlux
+from dgseg.problems import SMOOTH_K as K_SM
+from dgseg.problems import SMOOTH_S as S_SM
+from dgseg.problems import SMOOTH_T_END as T_SM
+from dgseg.problems import (
+    column_case,
+    l1_error_column,
+    l1_error_section,
+    smooth_exact,
+    smooth_run,
+)
 
 TARGETS = (1e-2, 1e-3, 1e-4)
 FIG2A = C.ROOT / "cases" / "fig2a-homogeneous-simple-shear.toml"
-
-# the problems are the tests' own (tests/conftest.py, tests/test_dg_smooth.py): one definition
-sys.path.insert(0, str(C.ROOT / "tests"))
-from conftest import COLUMN  # noqa: E402
-from test_dg_smooth import T_END as T_SM  # noqa: E402
-from test_dg_smooth import K as K_SM  # noqa: E402
-from test_dg_smooth import S as S_SM  # noqa: E402
-from test_dg_smooth import exact as smooth_exact  # noqa: E402
-from test_dg_smooth import phi_initial as phi_smooth0  # noqa: E402
-
-
-def column_case(nz, p, **solver) -> dgseg.Case:
-    d = copy.deepcopy(COLUMN)
-    d["mesh"]["nz"] = nz
-    d["solver"]["order"] = p
-    d["solver"].update(solver)
-    return dgseg.Case.from_dict(d)
 
 
 # ---------------------------------------------------------------------------- smooth problem
 
 
-def l1_column(semi, U, exact_of_z, npts=16) -> float:
-    from dgseg.solve import evaluate
-
-    s, w = np.polynomial.legendre.leggauss(npts)
-    s, w = 0.5 * (s + 1.0), 0.5 * w
-    z = (semi.z0[:, None] + semi.h * s[None, :]).ravel()
-    err = np.abs(evaluate(semi, U, None, z) - exact_of_z(z))
-    return float((err.reshape(semi.nz, npts) * w).sum() * semi.h)
-
-
 def run_smooth(p: int, nz: int) -> dict:
-    cfl = 0.3 if p == 3 else 0.9
-    case = column_case(nz, p, limiter="bounds", cfl=cfl)
-    semi = build_semidiscretisation(case)
-    U0 = project_initial(semi, phi_smooth0)
-    c0 = time.process_time()
-    st = integrate(
-        U0, 0.0, T_SM, cfl * semi.stable_dt(), semi.rhs, make_limiter(case, semi), "ssprk3"
-    )
-    cpu = time.process_time() - c0
+    res = smooth_run(p, nz, 0.3 if p == 3 else 0.9)
     return {
-        "wall": st.wall,
-        "cpu": cpu,
-        "rhs": st.rhs_evaluations,
-        "error": l1_column(semi, st.U, smooth_exact),
-        "ndofs": semi.ndofs,
+        "wall": res.summary["wall_time"],
+        "cpu": res.summary["cpu_time"],
+        "rhs": res.summary["rhs_evaluations"],
+        "error": l1_error_column(res, smooth_exact),
+        "ndofs": res.semi.ndofs,
         "h": 1.0 / nz,
         "nz": nz,
     }
@@ -109,17 +81,14 @@ T_SH = 1.25 * (PHI0_SH + (1 - PHI0_SH) * K_SH) / S_SH
 
 
 def run_shocks(p: int, nz: int) -> dict:
-    d = copy.deepcopy(COLUMN)
-    d["mesh"]["nz"] = nz
-    d["solver"]["order"] = p
-    d["initial"]["phi"] = PHI0_SH
-    d["time"] = {"end": T_SH}
-    d["output"] = {"every": T_SH}
+    case = column_case(
+        mesh__nz=nz, solver__order=p, initial__phi=PHI0_SH, time__end=T_SH, output__every=T_SH
+    )
     c0 = time.process_time()
-    res = dgseg.run(dgseg.Case.from_dict(d), write=False, quiet=True)
+    res = dgseg.run(case, write=False, quiet=True)
     cpu = time.process_time() - c0
     flux = SegregationFlux(K_SH)
-    err = l1_column(res.semi, res.U, lambda z: column_solution(T_SH, z, S_SH, flux, PHI0_SH))
+    err = l1_error_column(res, lambda z: column_solution(T_SH, z, S_SH, flux, PHI0_SH))
     return {
         "wall": res.summary["wall_time"],
         "cpu": cpu,
@@ -150,17 +119,7 @@ def run_xz(p: int, nx: int, nz: int, tol: float = 1e-8) -> dict:
     res = dgseg.run(case, write=False, quiet=True)
     cpu = time.process_time() - c0
     semi = res.semi
-    sol = HomogeneousInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
-    n = 6
-    s = (np.arange(n) + 0.5) / n
-    x = (semi.x0[:, None] + semi.hx * s).ravel()
-    err = 0.0
-    for j in range(semi.nz):  # row by row (bounded memory)
-        z = semi.z0[j] + semi.hz * s
-        X, Z = np.meshgrid(x, z)
-        ex = field_xz(X, Z, sol, LinearShear(case.flow.alpha))
-        err += float(np.abs(res.phi_at_points(X, Z) - ex).sum())
-    err *= semi.length / (x.size * n * semi.nz)
+    err = l1_error_section(case, res)
     return {
         "wall": res.summary["wall_time"],
         "cpu": cpu,

@@ -1,23 +1,23 @@
 """Scene z: the x-independent column against the exact solution (issue 2).
 
-Oracle: ``dgseg.exact.column_solution`` / ``column_shocks`` (REFERENCE.md section 2, column
-form: lower shock z1 = S phi0 t / D, upper z2 = 1 - S (1 - phi0) t / D, D = phi0 + (1-phi0) k).
+The problem and its oracle are ``dgseg.problems``' uniform column: ``dgseg.exact.column_solution``
+/ ``column_shocks`` (docs/equations.md section 2, column form: lower shock z1 = S phi0 t / D,
+upper z2 = 1 - S (1 - phi0) t / D, D = phi0 + (1-phi0) k).
 """
 
 import numpy as np
 import pytest
-from conftest import column_case, l1_error_column, observed_orders
 
 import dgseg
-from dgseg.exact import column_shocks, column_solution
+from dgseg.exact import column_solution
 from dgseg.physics import SegregationFlux
-
-
-def crossing(z, phi, level):
-    """Heights where phi crosses ``level`` (linear interpolation between samples)."""
-    s = np.sign(phi - level)
-    idx = np.nonzero(s[:-1] * s[1:] < 0)[0]
-    return z[idx] + (level - phi[idx]) * (z[idx + 1] - z[idx]) / (phi[idx + 1] - phi[idx])
+from dgseg.problems import (
+    column_case,
+    column_shock_heights,
+    crossing,
+    l1_error_column,
+    observed_orders,
+)
 
 
 @pytest.mark.parametrize("phi0", [0.5, 0.1])
@@ -31,22 +31,10 @@ def test_column_shocks_speeds_and_final_state(phi0, k, order):
     h = 1.0 / nz
     D = phi0 + (1 - phi0) * k
     t_s = D / S
-    flux = SegregationFlux(k)
     z = np.linspace(0.5 * h, 1 - 0.5 * h, 4000)
     for frac in (0.3, 0.7):
         t = frac * t_s
-        case = column_case(
-            mixture__size_ratio=k,
-            initial__phi=phi0,
-            mesh__nz=nz,
-            solver__order=order,
-            time__end=t,
-        )
-        res = dgseg.run(case, write=False, quiet=True)
-        phi = res.phi_at_points(None, z)
-        exact = column_shocks(t, S, flux, phi0)
-        low = crossing(z, phi, 0.5 * (1 + phi0))
-        up = crossing(z, phi, 0.5 * phi0)
+        res, low, up, exact = column_shock_heights(k, phi0, nz, order, t, z, S)
         assert low.size == 1 and up.size == 1
         assert abs(low[0] - exact["psi1"]) < h
         assert abs(up[0] - exact["psi2"]) < h

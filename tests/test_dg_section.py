@@ -1,46 +1,23 @@
 """Scene xz: the steady state of homogeneous inflow against the exact solution (issue 2).
 
-Figure 2(a) parameters (s = 1.26, r = 0.5, a = 3, S = 1.5, phi0 = 0.6) on a domain of length
-1.4 (x_s = 0.933), linear shear alpha = 0 and 0.5.  Oracle: ``dgseg.exact.HomogeneousInflow``
-mapped to z with TBT14 (3.10).
+``dgseg.problems``' steady section: figure 2(a) parameters (s = 1.26, r = 0.5, a = 3, S = 1.5,
+phi0 = 0.6) on a domain of length 1.4 (x_s = 0.933), linear shear alpha = 0 and 0.5.  Oracle:
+``dgseg.exact.HomogeneousInflow`` mapped to z with TBT14 (3.10).
 """
 
 import numpy as np
 import pytest
-from conftest import observed_orders, section_case
 
 import dgseg
-from dgseg.exact import HomogeneousInflow, field_xz
 from dgseg.physics import LinearShear, SegregationFlux
-
-
-def steady(alpha, nx, nz, order=1):
-    case = section_case(flow__alpha=alpha, mesh__nx=nx, mesh__nz=nz, solver__order=order)
-    res = dgseg.run(case, write=False, quiet=True)
-    return case, res
-
-
-def exact_solution(case):
-    return HomogeneousInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
-
-
-def l1_error(case, res, n=6, solution=None):
-    """int |phi_h - phi| dx dz with n x n midpoints per element (exact field is discontinuous)."""
-    semi = res.semi
-    s = (np.arange(n) + 0.5) / n
-    x = (semi.x0[:, None] + semi.hx * s).ravel()
-    z = (semi.z0[:, None] + semi.hz * s).ravel()
-    X, Z = np.meshgrid(x, z)
-    sol = solution or exact_solution(case)
-    ex = field_xz(X, Z, sol, LinearShear(case.flow.alpha))
-    return float(np.abs(res.phi_at_points(X, Z) - ex).mean() * semi.length)
-
-
-def crossings_in_z(res, x, level, z):
-    phi = res.phi_at_points(np.full_like(z, x), z)
-    s = np.sign(phi - level)
-    idx = np.nonzero(s[:-1] * s[1:] < 0)[0]
-    return z[idx] + (level - phi[idx]) * (z[idx + 1] - z[idx]) / (phi[idx + 1] - phi[idx])
+from dgseg.problems import (
+    crossings_in_z,
+    l1_error_section,
+    observed_orders,
+    section_case,
+    section_shock_lines,
+    section_steady,
+)
 
 
 @pytest.mark.parametrize("alpha", [0.0, 0.5])
@@ -48,31 +25,18 @@ def test_steady_shocks_on_exact_lines(alpha):
     """psi1, psi2 (before x_s) and psi3 = phi0 (after) within one element height, x_s within
     one element length (from the intersection of the fitted numerical shock lines)."""
     nx, nz = 56, 40
-    case, res = steady(alpha, nx, nz)
+    case, res = section_steady(alpha, nx, nz)
     assert res.summary["steady"], res.summary["steady_rate"]
-    sol = exact_solution(case)
-    vel = LinearShear(alpha)
-    hx, hz = case.mesh.length / nx, 1.0 / nz
-    phi0 = case.inflow.phi0
-    z = np.linspace(0.5 * hz, 1 - 0.5 * hz, 3000)
-    xs_before = np.linspace(0.15, 0.8, 12) * sol.x_s
-    p1, p2 = [], []
-    for x in xs_before:
-        low = crossings_in_z(res, x, 0.5 * (1 + phi0), z)
-        up = crossings_in_z(res, x, 0.5 * phi0, z)
+    lines = section_shock_lines(case, res)
+    hx, hz = lines["hx"], lines["hz"]
+    for low, up, z1, z2 in zip(lines["low"], lines["up"], lines["z1"], lines["z2"], strict=True):
         assert low.size == 1 and up.size == 1
-        assert abs(low[0] - vel.z_of_psi(sol.psi1(x))) < hz
-        assert abs(up[0] - vel.z_of_psi(sol.psi2(x))) < hz
-        p1.append(vel.psi(low[0]))
-        p2.append(vel.psi(up[0]))
+        assert abs(low[0] - z1) < hz
+        assert abs(up[0] - z2) < hz
     # triple point: where the straight fits of psi1(x) and psi2(x) meet
-    a1 = np.polyfit(xs_before, p1, 1)
-    a2 = np.polyfit(xs_before, p2, 1)
-    x_s = (a2[1] - a1[1]) / (a1[0] - a2[0])
-    assert abs(x_s - sol.x_s) < hx
-    for x in np.linspace(1.1 * sol.x_s, case.mesh.length - hx, 5):
-        iface = crossings_in_z(res, x, 0.5, z)
-        assert iface.size == 1 and abs(iface[0] - vel.z_of_psi(phi0)) < hz
+    assert abs(lines["x_s"] - lines["x_s_exact"]) < hx
+    for iface in lines["interface"]:
+        assert iface.size == 1 and abs(iface[0] - lines["z3"]) < hz
     assert res.summary["mass_balance"] < 1e-12
     assert res.summary["phi_min"] >= -1e-14 and res.summary["phi_max"] <= 1 + 1e-14
 
@@ -85,8 +49,8 @@ def test_steady_l1_error_falls_under_refinement(alpha):
     meshes = [(14, 10), (28, 20), (56, 40)]
     errs = []
     for nx, nz in meshes:
-        case, res = steady(alpha, nx, nz)
-        errs.append(l1_error(case, res))
+        case, res = section_steady(alpha, nx, nz)
+        errs.append(l1_error_section(case, res))
     orders = observed_orders([1 / nz for _, nz in meshes], errs)
     assert np.all(np.diff(errs) < 0)
     assert orders.min() > 0.6, orders
@@ -148,4 +112,4 @@ def l1_error_graded(case, res):
     from dgseg.exact import GradedInflow
 
     sol = GradedInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
-    return l1_error(case, res, solution=sol)
+    return l1_error_section(case, res, solution=sol)

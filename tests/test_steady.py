@@ -11,13 +11,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import observed_orders, section_case
 
 import dgseg
 import dgseg.errors
 import dgseg.solve
 from dgseg.exact import field_xz, steady_solution
 from dgseg.physics import LinearShear, SegregationFlux
+from dgseg.problems import observed_orders, section_case
 from dgseg.steady import march_x, run_steady, x_quadrature
 
 # k = 1: Gray & Thornton's flux; k = 2: s = 2, a = 1 (S = 1.5 either way)
