@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-import dgseg
 from dgseg.exact import column_solution
 from dgseg.physics import SegregationFlux
 from dgseg.problems import (
-    column_case,
+    SMOOTH_SEQUENCES,
+    column_run,
     column_shock_heights,
     l1_error_column,
     l1_error_section,
@@ -66,11 +66,8 @@ def column_l1(order, ns=(25, 50, 100, 200)):
     t = 0.6 * (phi0 + (1 - phi0) * k)
     errs, walls = [], []
     for nz in ns:
-        c = column_case(
-            mixture__size_ratio=k, initial__phi=phi0, mesh__nz=nz, solver__order=order, time__end=t
-        )
         t0 = time.perf_counter()
-        res = dgseg.run(c, write=False, quiet=True)
+        res = column_run(k, phi0, nz, order, t)
         walls.append(time.perf_counter() - t0)
         errs.append(
             l1_error_column(res, lambda z: column_solution(t, z, 1.0, SegregationFlux(k), phi0))
@@ -111,12 +108,7 @@ def section(alpha, meshes):
 
 def smooth():
     rows = []
-    for order, meshes, cfl in [
-        (0, [40, 80, 160, 320], 0.9),
-        (1, [20, 40, 80, 160], 0.9),
-        (2, [10, 20, 40, 80], 0.9),
-        (3, [10, 20, 40, 80], 0.3),
-    ]:
+    for order, meshes, cfl in SMOOTH_SEQUENCES:
         errs = [l1_error_column(smooth_run(order, n, cfl), smooth_exact) for n in meshes]
         rows.append(
             {

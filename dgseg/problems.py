@@ -6,8 +6,8 @@ Each problem is a small case (a dict in the case-file format, built with :func:`
 * the **uniform column** (scene z): ``phi_t - (S F(phi))_z = 0`` from ``phi(0, z) = phi0``;
   oracle ``dgseg.exact.column_solution`` / ``column_shocks`` (docs/equations.md section 2,
   column form: lower shock ``z1 = S phi0 t / D``, upper ``z2 = 1 - S (1 - phi0) t / D``,
-  ``D = phi0 + (1 - phi0) k``; for k = 1 Gray & Thornton 2005).  :func:`column_shock_heights`,
-  :func:`l1_error_column`.
+  ``D = phi0 + (1 - phi0) k``; for k = 1 Gray & Thornton 2005).  :func:`column_run`,
+  :func:`column_shock_heights`, :func:`l1_error_column`.
 * the **smooth column**: the same law from a smooth normally graded profile, which spreads as an
   expansion and never breaks; oracle: the characteristics of TBT14 (3.5) (sign corrected, as in
   docs/equations.md section 2), solved by bisection.  :func:`smooth_run`, :func:`smooth_exact`.
@@ -127,14 +127,10 @@ def crossings_in_z(res, x, level, z):
 # ---------------------------------------------------------------------------- uniform column
 
 
-def column_shock_heights(k: float, phi0: float, nz: int, order: int, t: float, z, S: float = 1.0):
-    """Run the uniform column to time t; ``(result, lower, upper, exact)``.
+def column_run(k: float, phi0: float, nz: int, order: int, t: float, S: float = 1.0):
+    """The uniform column (k = s^a, fill phi0, S) on nz elements of degree order, run to t.
 
-    ``lower`` and ``upper`` are the crossings of the mid-levels ``(1 + phi0) / 2`` (the lower
-    shock, phi = 1 below, phi0 above) and ``phi0 / 2`` (the upper shock, phi0 below, 0 above)
-    sampled at the heights z; ``exact`` is ``dgseg.exact.column_shocks`` (keys ``psi1``,
-    ``psi2``: ``z1 = S phi0 t / D``, ``z2 = 1 - S (1 - phi0) t / D``, docs/equations.md
-    section 2).
+    Oracle: ``dgseg.exact.column_solution(t, z, S, SegregationFlux(k), phi0)``.
     """
     case = column_case(
         flow__S=S,
@@ -144,7 +140,19 @@ def column_shock_heights(k: float, phi0: float, nz: int, order: int, t: float, z
         solver__order=order,
         time__end=t,
     )
-    res = dgseg.run(case, write=False, quiet=True)
+    return dgseg.run(case, write=False, quiet=True)
+
+
+def column_shock_heights(k: float, phi0: float, nz: int, order: int, t: float, z, S: float = 1.0):
+    """Run the uniform column to time t (:func:`column_run`); ``(result, lower, upper, exact)``.
+
+    ``lower`` and ``upper`` are the crossings of the mid-levels ``(1 + phi0) / 2`` (the lower
+    shock, phi = 1 below, phi0 above) and ``phi0 / 2`` (the upper shock, phi0 below, 0 above)
+    sampled at the heights z; ``exact`` is ``dgseg.exact.column_shocks`` (keys ``psi1``,
+    ``psi2``: ``z1 = S phi0 t / D``, ``z2 = 1 - S (1 - phi0) t / D``, docs/equations.md
+    section 2).
+    """
+    res = column_run(k, phi0, nz, order, t, S)
     phi = res.phi_at_points(None, z)
     lower = crossing(z, phi, 0.5 * (1 + phi0))
     upper = crossing(z, phi, 0.5 * phi0)
@@ -156,6 +164,14 @@ def column_shock_heights(k: float, phi0: float, nz: int, order: int, t: float, z
 # -S F' increases with phi, so the data spread as a smooth expansion and never break; the flat
 # ends reach the walls only at t = min(0.3 k / S, 0.3 / S), after SMOOTH_T_END.
 SMOOTH_S, SMOOTH_K, SMOOTH_T_END = 1.0, 2.0, 0.15
+#: (p, meshes nz, cfl) of the refinement study: for p = 3 the step is reduced (cfl 0.3) so that
+#: the third-order time error stays below the fourth-order space error on these meshes.
+SMOOTH_SEQUENCES = [
+    (0, [40, 80, 160, 320], 0.9),
+    (1, [20, 40, 80, 160], 0.9),
+    (2, [10, 20, 40, 80], 0.9),
+    (3, [10, 20, 40, 80], 0.3),
+]
 
 
 def sigma(x):
@@ -250,7 +266,7 @@ def l1_error_section(case, res, n: int = 6, solution=None) -> float:
     for j in range(semi.nz):
         X, Z = np.meshgrid(x, semi.z0[j] + semi.hz * s)
         err += float(np.abs(res.phi_at_points(X, Z) - field_xz(X, Z, sol, vel)).sum())
-    return err * semi.length / (x.size * n * semi.nz)
+    return err * (semi.length / (x.size * n * semi.nz))
 
 
 def section_shock_lines(case, res) -> dict:

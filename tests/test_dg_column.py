@@ -8,11 +8,10 @@ upper z2 = 1 - S (1 - phi0) t / D, D = phi0 + (1-phi0) k).
 import numpy as np
 import pytest
 
-import dgseg
 from dgseg.exact import column_solution
 from dgseg.physics import SegregationFlux
 from dgseg.problems import (
-    column_case,
+    column_run,
     column_shock_heights,
     crossing,
     l1_error_column,
@@ -40,14 +39,7 @@ def test_column_shocks_speeds_and_final_state(phi0, k, order):
         assert abs(up[0] - exact["psi2"]) < h
         assert res.summary["mass_balance"] < 1e-13
         assert res.summary["phi_min"] >= -1e-14 and res.summary["phi_max"] <= 1 + 1e-14
-    case = column_case(
-        mixture__size_ratio=k,
-        initial__phi=phi0,
-        mesh__nz=nz,
-        solver__order=order,
-        time__end=3.0 * t_s,
-    )
-    res = dgseg.run(case, write=False, quiet=True)
+    res = column_run(k, phi0, nz, order, 3.0 * t_s, S)
     phi = res.phi_at_points(None, z)
     iface = crossing(z, phi, 0.5)
     assert iface.size == 1 and abs(iface[0] - phi0) < h
@@ -64,10 +56,7 @@ def test_column_l1_error_falls_under_refinement(order):
     ns = [25, 50, 100, 200]
     errs = []
     for nz in ns:
-        case = column_case(
-            mixture__size_ratio=k, initial__phi=phi0, mesh__nz=nz, solver__order=order, time__end=t
-        )
-        res = dgseg.run(case, write=False, quiet=True)
+        res = column_run(k, phi0, nz, order, t, S)
         errs.append(l1_error_column(res, lambda z: column_solution(t, z, S, flux, phi0)))
     orders = observed_orders([1 / n for n in ns], errs)
     assert np.all(np.diff(errs) < 0)
@@ -82,11 +71,7 @@ def test_column_reversed_segregation(S):
     h = 1 / nz
     flux = SegregationFlux(k)
     t = 1.5 * (phi0 + (1 - phi0) * k)
-    res = dgseg.run(
-        column_case(flow__S=S, mixture__size_ratio=k, initial__phi=phi0, mesh__nz=nz, time__end=t),
-        write=False,
-        quiet=True,
-    )
+    res = column_run(k, phi0, nz, 1, t, S)
     z = np.linspace(0.5 * h, 1 - 0.5 * h, 2000)
     phi = res.phi_at_points(None, z)
     exact = column_solution(t, z, S, flux, phi0)

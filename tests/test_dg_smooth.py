@@ -12,18 +12,16 @@ bisection (z(xi) is increasing).
 import numpy as np
 import pytest
 
-from dgseg.problems import l1_error_column, observed_orders, smooth_exact, smooth_run
-
-
-@pytest.mark.parametrize(
-    "order, meshes, cfl",
-    [
-        (0, [40, 80, 160, 320], 0.9),
-        (1, [20, 40, 80, 160], 0.9),
-        (2, [10, 20, 40, 80], 0.9),
-        (3, [10, 20, 40, 80], 0.3),
-    ],
+from dgseg.problems import (
+    SMOOTH_SEQUENCES,
+    l1_error_column,
+    observed_orders,
+    smooth_exact,
+    smooth_run,
 )
+
+
+@pytest.mark.parametrize("order, meshes, cfl", SMOOTH_SEQUENCES)
 def test_observed_order_p_plus_1(order, meshes, cfl):
     """L1 errors fall with observed order >= p + 1 - 0.25 on the finest pair.
 
