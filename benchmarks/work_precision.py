@@ -57,20 +57,25 @@ TARGETS = (1e-2, 1e-3, 1e-4)
 FIG2A = C.ROOT / "cases" / "fig2a-homogeneous-simple-shear.toml"
 
 
+def _row(res: dgseg.Result, cpu: float, error: float, **mesh) -> dict:
+    """The measured run: cost (wall, cpu, RHS evaluations), L1 error, size and mesh."""
+    return {
+        "wall": res.summary["wall_time"],
+        "cpu": cpu,
+        "rhs": res.summary["rhs_evaluations"],
+        "error": error,
+        "ndofs": res.semi.ndofs,
+        "h": 1.0 / mesh["nz"],
+        **mesh,
+    }
+
+
 # ---------------------------------------------------------------------------- smooth problem
 
 
 def run_smooth(p: int, nz: int) -> dict:
     res = smooth_run(p, nz, 0.3 if p == 3 else 0.9)
-    return {
-        "wall": res.summary["wall_time"],
-        "cpu": res.summary["cpu_time"],
-        "rhs": res.summary["rhs_evaluations"],
-        "error": l1_error_column(res, smooth_exact),
-        "ndofs": res.semi.ndofs,
-        "h": 1.0 / nz,
-        "nz": nz,
-    }
+    return _row(res, res.summary["cpu_time"], l1_error_column(res, smooth_exact), nz=nz)
 
 
 # ---------------------------------------------------------------------------- shock problem
@@ -89,15 +94,7 @@ def run_shocks(p: int, nz: int) -> dict:
     cpu = time.process_time() - c0
     flux = SegregationFlux(K_SH)
     err = l1_error_column(res, lambda z: column_solution(T_SH, z, S_SH, flux, PHI0_SH))
-    return {
-        "wall": res.summary["wall_time"],
-        "cpu": cpu,
-        "rhs": res.summary["rhs_evaluations"],
-        "error": err,
-        "ndofs": res.semi.ndofs,
-        "h": 1.0 / nz,
-        "nz": nz,
-    }
+    return _row(res, cpu, err, nz=nz)
 
 
 # ---------------------------------------------------------------------------- x-z steady state
@@ -118,17 +115,8 @@ def run_xz(p: int, nx: int, nz: int, tol: float = 1e-8) -> dict:
     c0 = time.process_time()
     res = dgseg.run(case, write=False, quiet=True)
     cpu = time.process_time() - c0
-    semi = res.semi
-    err = l1_error_section(case, res)
     return {
-        "wall": res.summary["wall_time"],
-        "cpu": cpu,
-        "rhs": res.summary["rhs_evaluations"],
-        "error": err,
-        "ndofs": semi.ndofs,
-        "h": 1.0 / nz,
-        "nx": nx,
-        "nz": nz,
+        **_row(res, cpu, l1_error_section(case, res), nx=nx, nz=nz),
         "limiter": case.solver.limiter,
         "steady": res.summary["steady"],
         "steady_rate": res.summary["steady_rate"],
