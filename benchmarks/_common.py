@@ -22,6 +22,8 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 HERE = pathlib.Path(__file__).resolve().parent
 ROOT = HERE.parent
 RESULTS = HERE / "results"
+# the benchmarks measure this checkout (its commit goes into the JSON), even where another copy
+# of dgseg is installed
 sys.path.insert(0, str(ROOT))
 
 import numba  # noqa: E402

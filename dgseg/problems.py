@@ -26,17 +26,23 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 import dgseg
-from dgseg.exact import HomogeneousInflow, column_shocks, field_xz
+from dgseg.exact import HomogeneousInflow, Solution, column_shocks, field_xz
 from dgseg.physics import LinearShear, SegregationFlux
+
+Array = NDArray[np.float64]
 
 # ---------------------------------------------------------------------------- case builders
 
 
 def _merge(base: dict, changes: dict) -> dict:
+    """A deep copy of ``base`` with dotted keys set (``None`` removes the key)."""
     out = copy.deepcopy(base)
     for dotted, value in changes.items():
         node = out
@@ -51,6 +57,7 @@ def _merge(base: dict, changes: dict) -> dict:
 
 
 #: The uniform column: k = s = 2 (a = 1, r = 1), S = 1, phi0 = 0.5, 50 elements, p = 1.
+#: Oracle: ``dgseg.exact.column_solution`` / ``column_shocks``.
 COLUMN = {
     "name": "column",
     "scene": "z",
@@ -64,7 +71,8 @@ COLUMN = {
 }
 
 #: Figure 2(a) of TBT14 (s = 1.26, r = 0.5, a = 3, S = 1.5, phi0 = 0.6) on a domain of length
-#: 1.4 (past x_s = 0.933), run from the fill to the steady state.
+#: 1.4 (past x_s = 0.933), run from the fill to the steady state.  Oracle: the steady
+#: ``dgseg.exact.HomogeneousInflow`` (:func:`section_exact`) mapped to z by the linear shear.
 SECTION = {
     "name": "section",
     "scene": "xz",
@@ -80,14 +88,21 @@ SECTION = {
 
 
 def column_case(**changes) -> dgseg.Case:
-    """The uniform column :data:`COLUMN` with changes; '__' stands for '.', e.g. mesh__nz=100."""
+    """The uniform column :data:`COLUMN` with changes; '__' stands for '.', e.g. mesh__nz=100.
+
+    Oracle (for a uniform or normally graded fill): ``dgseg.exact.column_solution``.
+    """
     return dgseg.Case.from_dict(
         _merge(COLUMN, {k.replace("__", "."): v for k, v in changes.items()})
     )
 
 
 def section_case(**changes) -> dgseg.Case:
-    """The figure 2(a) section :data:`SECTION` with changes; '__' stands for '.'."""
+    """The figure 2(a) section :data:`SECTION` with changes; '__' stands for '.'.
+
+    Oracle at the steady state: ``dgseg.exact.steady_solution`` for the case's inflow (constant
+    S, linear shear), mapped to z by TBT14 (3.10).
+    """
     return dgseg.Case.from_dict(
         _merge(SECTION, {k.replace("__", "."): v for k, v in changes.items()})
     )
@@ -96,7 +111,9 @@ def section_case(**changes) -> dgseg.Case:
 # ---------------------------------------------------------------------------- measures
 
 
-def l1_error_column(result, exact_of_z, npts: int = 16) -> float:
+def l1_error_column(
+    result: dgseg.Result, exact_of_z: Callable[[Array], Array], npts: int = 16
+) -> float:
     """int_0^1 |phi_h - phi| dz with an npts Gauss rule per element (scene z)."""
     semi = result.semi
     s, w = np.polynomial.legendre.leggauss(npts)
@@ -106,20 +123,20 @@ def l1_error_column(result, exact_of_z, npts: int = 16) -> float:
     return float((err.reshape(semi.nz, npts) * w).sum() * semi.h)
 
 
-def observed_orders(h, err) -> np.ndarray:
+def observed_orders(h: ArrayLike, err: ArrayLike) -> Array:
     """log(e_i / e_{i+1}) / log(h_i / h_{i+1}) for a refinement sequence."""
     h, err = np.asarray(h, float), np.asarray(err, float)
     return np.log(err[:-1] / err[1:]) / np.log(h[:-1] / h[1:])
 
 
-def crossing(z, phi, level):
+def crossing(z: Array, phi: Array, level: float) -> Array:
     """Heights where phi crosses ``level`` (linear interpolation between samples)."""
     s = np.sign(phi - level)
     idx = np.nonzero(s[:-1] * s[1:] < 0)[0]
     return z[idx] + (level - phi[idx]) * (z[idx + 1] - z[idx]) / (phi[idx + 1] - phi[idx])
 
 
-def crossings_in_z(res, x, level, z):
+def crossings_in_z(res: dgseg.Result, x: float, level: float, z: Array) -> Array:
     """Heights where the scene-xz solution crosses ``level`` along the vertical line at x."""
     return crossing(z, res.phi_at_points(np.full_like(z, x), z), level)
 
@@ -127,7 +144,9 @@ def crossings_in_z(res, x, level, z):
 # ---------------------------------------------------------------------------- uniform column
 
 
-def column_run(k: float, phi0: float, nz: int, order: int, t: float, S: float = 1.0):
+def column_run(
+    k: float, phi0: float, nz: int, order: int, t: float, S: float = 1.0
+) -> dgseg.Result:
     """The uniform column (k = s^a, fill phi0, S) on nz elements of degree order, run to t.
 
     Oracle: ``dgseg.exact.column_solution(t, z, S, SegregationFlux(k), phi0)``.
@@ -143,7 +162,9 @@ def column_run(k: float, phi0: float, nz: int, order: int, t: float, S: float = 
     return dgseg.run(case, write=False, quiet=True)
 
 
-def column_shock_heights(k: float, phi0: float, nz: int, order: int, t: float, z, S: float = 1.0):
+def column_shock_heights(
+    k: float, phi0: float, nz: int, order: int, t: float, z: Array, S: float = 1.0
+) -> tuple[dgseg.Result, Array, Array, dict[str, Array]]:
     """Run the uniform column to time t (:func:`column_run`); ``(result, lower, upper, exact)``.
 
     ``lower`` and ``upper`` are the crossings of the mid-levels ``(1 + phi0) / 2`` (the lower
@@ -174,7 +195,7 @@ SMOOTH_SEQUENCES = [
 ]
 
 
-def sigma(x):
+def sigma(x: ArrayLike) -> Array:
     """C-infinity step from 0 (x <= 0) to 1 (x >= 1): f(x) / (f(x) + f(1 - x)), f = exp(-1/x)."""
     x = np.clip(x, 0.0, 1.0)
     with np.errstate(divide="ignore", over="ignore"):
@@ -183,12 +204,12 @@ def sigma(x):
     return f / (f + g)
 
 
-def smooth_phi_initial(z):
+def smooth_phi_initial(z: ArrayLike) -> Array:
     """Initial profile of the smooth column: ``sigma((z - 0.3) / 0.4)``."""
     return sigma((np.asarray(z) - 0.3) / 0.4)
 
 
-def smooth_exact(z, t=SMOOTH_T_END):
+def smooth_exact(z: Array, t: float = SMOOTH_T_END) -> Array:
     """Exact smooth-column solution at time t (the oracle of :func:`smooth_run`).
 
     ``phi_t - (S F(phi))_z = 0`` carries ``phi`` along the characteristics
@@ -238,19 +259,23 @@ def smooth_run(order: int, nz: int, cfl: float) -> dgseg.Result:
 # ---------------------------------------------------------------------------- steady section
 
 
-def section_steady(alpha: float, nx: int, nz: int, order: int = 1):
+def section_steady(
+    alpha: float, nx: int, nz: int, order: int = 1
+) -> tuple[dgseg.Case, dgseg.Result]:
     """Run the figure 2(a) section (linear shear ``alpha``) to its steady state; (case, result)."""
     case = section_case(flow__alpha=alpha, mesh__nx=nx, mesh__nz=nz, solver__order=order)
     res = dgseg.run(case, write=False, quiet=True)
     return case, res
 
 
-def section_exact(case) -> HomogeneousInflow:
+def section_exact(case: dgseg.Case) -> HomogeneousInflow:
     """The exact steady state of a homogeneous-inflow section (TBT14 section 3.1.3, corrected)."""
     return HomogeneousInflow(case.S, SegregationFlux(case.k), case.inflow.phi0)
 
 
-def l1_error_section(case, res, n: int = 6, solution=None) -> float:
+def l1_error_section(
+    case: dgseg.Case, res: dgseg.Result, n: int = 6, solution: Solution | None = None
+) -> float:
     """int |phi_h - phi| dx dz over [0, L] x [0, 1] with n x n midpoints per element.
 
     Midpoints, not Gauss points: the exact field is discontinuous.  ``solution`` defaults to
@@ -269,7 +294,7 @@ def l1_error_section(case, res, n: int = 6, solution=None) -> float:
     return err * (semi.length / (x.size * n * semi.nz))
 
 
-def section_shock_lines(case, res) -> dict:
+def section_shock_lines(case: dgseg.Case, res: dgseg.Result) -> dict[str, Any]:
     """Numerical shock heights of a steady homogeneous-inflow section beside the exact ones.
 
     Before the triple point, at 12 stations x in [0.15, 0.8] x_s: the crossings ``low`` of
