@@ -100,3 +100,25 @@ def test_time_to_answer_quick(tmp_path):
     if data["steady_mode_available"]:
         s = rows["steady-mode/numba"]
         assert finite_positive(s["l1_error"]) and s["l1_error"] < 2 * b["l1_error"]
+
+
+def test_verification_quick(tmp_path):
+    """benchmarks/verification.py on coarse meshes: the problems of ``dgseg.problems`` run outside
+    pytest, and their answers meet the tests' bounds (shocks within one element, L1 falling)."""
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "verification.py"), "--quick"]
+        + ["--outdir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    data = json.loads((tmp_path / "verification_quick.json").read_text())
+    assert len(data["column_shocks"]) == 12
+    assert all(r["max_shock_error_h"] < 1.0 for r in data["column_shocks"]), data["column_shocks"]
+    for r in data["column_l1"] + data["section"]:
+        assert all(finite_positive(e) for e in r["l1"]) and r["l1"][-1] < r["l1"][0], r
+    for r in data["section"]:
+        for key in ("psi1_error_h", "psi2_error_h", "psi3_error_h", "x_s_error_hx"):
+            assert r[key] < 1.0, (key, r)
