@@ -17,7 +17,7 @@ means below ``steady_tol = 1e-8``; the continuous TVB limiter converges to round
 * ``tvb/*``: the same with ``solver.limiter = "tvb"`` (the case's limiter when the issue was
   opened), whose fast path is complete;
 * ``numba-Nt``: the kernels on N threads, with ``--threads N``;
-* ``steady-mode/*``: ``[time] mode = "steady"`` (x-marching, ``dgseg/steady.py``) when it exists.
+* ``steady-mode/*``: ``[time] mode = "steady"`` (x-marching) where the case format has it.
 
 Reported: wall time of the run, RHS evaluations (x-steps' RHS for the steady mode), steps, the
 final time, the L1 error against ``dgseg.exact.HomogeneousInflow``
@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib.util
 import json
 import pathlib
 import time
@@ -173,9 +172,13 @@ def main(argv=None) -> int:
     for label, c, backend, threads, patch in configs:
         rows.append(run_one(c, label, backend, threads, patch))
         print(f"{label}: {rows[-1]['wall']:.2f} s, {rows[-1]['rhs_evaluations']} RHS", flush=True)
-    has_steady = importlib.util.find_spec("dgseg.steady") is not None
-    if has_steady:
+    # asked of the case format, not of a module's name: modules move, the key stays
+    try:
         sc = case.replace({"time.mode": "steady"})
+        has_steady = True
+    except dgseg.CaseError:
+        has_steady = False
+    if has_steady:
         dgseg.run(sc.replace({"mesh.nx": 4, "mesh.nz": 2}), write=False, quiet=True)  # warm-up
         for backend in ("numpy", "numba"):
             rows.append(run_one(sc, f"steady-mode/{backend}", backend, 1))
