@@ -93,8 +93,8 @@ def peak_rss_mb() -> float:
 
 
 def machine(threads: int | None = None) -> dict:
-    """``dgseg.solve.machine_info()`` plus numba, the threads used and the load at the start."""
-    from dgseg.solve import machine_info
+    """``dgseg.io.outputs.machine_info()``, numba, the threads used and the load at the start."""
+    from dgseg.io.outputs import machine_info
 
     info = machine_info()
     info.update(

@@ -27,9 +27,11 @@ import h5py
 import numpy as np
 
 import dgseg
+from dgseg.dg.fields import evaluate
 from dgseg.figures import plot_case
-from dgseg.solve import build_semidiscretisation, output_paths
-from dgseg.steady import run_steady
+from dgseg.io.outputs import output_paths
+from dgseg.runs.compose import build_semidiscretisation
+from dgseg.runs.steady import run_steady
 
 ROOT = Path(__file__).resolve().parents[1]
 PANELS = {
@@ -45,14 +47,14 @@ def l1_difference(semi, U, res, n: int = 8) -> float:
     X, Z = np.meshgrid(
         (semi.x0[:, None] + semi.hx * s).ravel(), (semi.z0[:, None] + semi.hz * s).ravel()
     )
-    a = dgseg.solve.evaluate(semi, U, X, Z)
+    a = evaluate(semi, U, X, Z)
     return float(np.abs(a - res.phi_at_points(X, Z)).mean() * semi.length)
 
 
 def steady_time(case, outdir: Path) -> dict:
     """First saved time whose save-to-save mean |d(cell mean)/dt| is below steady_tol."""
     semi = build_semidiscretisation(case)
-    h5 = output_paths(case, outdir)["h5"]
+    h5 = output_paths(case.name, outdir)["h5"]
     with h5py.File(h5, "r") as f:
         t = f["time"][()]
         means = [f[f"raw/{i:06d}/coefficients"][()] @ semi.tables.mean for i in range(t.size)]
@@ -83,7 +85,7 @@ def main() -> None:
     report: dict = {}
     for name in args.cases:
         case = dgseg.Case.from_toml(ROOT / "cases" / f"{name}.toml")
-        paths = output_paths(case, outdir)
+        paths = output_paths(case.name, outdir)
         if args.rerun or not paths["json"].exists():
             print(f"{name}: time-dependent run", flush=True)
             dgseg.run(case, outdir, force=True, quiet=False)

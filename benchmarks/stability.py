@@ -34,7 +34,7 @@ import numpy as np
 
 import dgseg
 from dgseg.dg.timestepping import SolverDiverged
-from dgseg.exact_run import errors_against_exact
+from dgseg.runs.exact import errors_against_exact
 
 RESULTS = Path(__file__).parent / "results"
 KS = [(0.3, 3.0), (0.3, 1.0), (1.0, 1.0), (1.26, 3.0), (2.0, 2.0), (2.0, 3.0)]  # (s, a)
@@ -192,7 +192,7 @@ def main(argv=None) -> int:
         print("stop " + r["label"] + "  " + r["message"])
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    from dgseg.solve import machine_info
+    from dgseg.io.outputs import machine_info
 
     out.write_text(
         json.dumps(

@@ -101,28 +101,21 @@ def make_limit(semi, backend: str):
 
 
 def make_venkat(semi, backend: str, K: float = 5.0):
-    """The smooth limiter (figure 2(a)'s default) plus bounds: the numba kernel of
-    ``limiters.venkat_limiter_*_fast`` or the numpy code of ``smooth_limiter.py``."""
-    from dgseg.dg import limiters, smooth_limiter
+    """The smooth limiter (figure 2(a)'s default) plus bounds, on the given backend."""
+    from dgseg.dg.limiters import venkat_limiter_1d, venkat_limiter_2d
 
     t = semi.tables
     if isinstance(semi, Column1D):
-        f = limiters.venkat_limiter_1d_fast if backend == "numba" else None
-        ref = smooth_limiter.venkat_limiter_1d
 
         def limit(U):
-            n = f(U, t, semi.h, K) if f else None
-            n = ref(U, t, semi.h, K) if n is None else n
+            n = venkat_limiter_1d(U, t, semi.h, K, backend=backend)
             return n + bounds_limiter(U, t, backend=backend)
 
         return limit
     im = (semi.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
-    f2 = limiters.venkat_limiter_2d_fast if backend == "numba" else None
-    ref2 = smooth_limiter.venkat_limiter_2d
 
     def limit2(U):
-        n = f2(U, t, semi.hx, semi.hz, K, im) if f2 else None
-        n = ref2(U, t, semi.hx, semi.hz, K, im) if n is None else n
+        n = venkat_limiter_2d(U, t, semi.hx, semi.hz, K, im, backend=backend)
         return n + bounds_limiter(U, t, backend=backend)
 
     return limit2

@@ -10,10 +10,8 @@ means below ``steady_tol = 1e-8``; the continuous TVB limiter converges to round
 
 * ``numpy``: the reference backend (``dgseg.dg.kernels.use_backend("numpy")``, BLAS on one
   thread) -- the solver as it was before the fast kernels;
-* ``numba``: the fused kernels on one thread (the default); the case's limiter is
-  ``venkat`` (``dgseg/dg/smooth_limiter.py``, numpy only, another module), so also
-* ``numba+venkat-kernel (proposed)``: with the numba kernel of that limiter switched in
-  (:func:`fast_venkat`, the change proposed for ``smooth_limiter.py``);
+* ``numba``: the fused kernels on one thread (the default), the case's ``venkat`` limiter
+  included (``dgseg/dg/limiters.py``);
 * ``tvb/*``: the same with ``solver.limiter = "tvb"`` (the case's limiter when the issue was
   opened), whose fast path is complete;
 * ``numba-Nt``: the kernels on N threads, with ``--threads N``;
@@ -29,7 +27,6 @@ benchmarks/results/time_to_answer{,_quick}.{json,png}.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import pathlib
 import time
@@ -43,36 +40,9 @@ from dgseg.problems import l1_error_section
 FIG2A = C.ROOT / "cases" / "fig2a-homogeneous-simple-shear.toml"
 
 
-@contextlib.contextmanager
-def fast_venkat():
-    """The change proposed for ``dgseg/dg/smooth_limiter.py`` (not ours), applied in-process.
-
-    ``venkat_limiter_{1,2}d`` try the numba kernels of ``limiters.venkat_limiter_*_fast``
-    first and fall back on the numpy code; the benchmark measures what that would buy.
-    """
-    from dgseg.dg import limiters, smooth_limiter
-
-    orig1, orig2 = smooth_limiter.venkat_limiter_1d, smooth_limiter.venkat_limiter_2d
-
-    def v1(U, t, h, K):
-        n = limiters.venkat_limiter_1d_fast(U, t, h, K)
-        return orig1(U, t, h, K) if n is None else n
-
-    def v2(U, t, hx, hz, K, inflow_means):
-        n = limiters.venkat_limiter_2d_fast(U, t, hx, hz, K, inflow_means)
-        return orig2(U, t, hx, hz, K, inflow_means) if n is None else n
-
-    smooth_limiter.venkat_limiter_1d, smooth_limiter.venkat_limiter_2d = v1, v2
-    try:
-        yield
-    finally:
-        smooth_limiter.venkat_limiter_1d, smooth_limiter.venkat_limiter_2d = orig1, orig2
-
-
-def run_one(case, label: str, backend: str, threads: int, patch: bool = False) -> dict:
+def run_one(case, label: str, backend: str, threads: int) -> dict:
     C.set_threads(threads)
-    ctx = fast_venkat() if patch else contextlib.nullcontext()
-    with kernels.use_backend(backend), ctx:
+    with kernels.use_backend(backend):
         c0 = time.process_time()
         t0 = time.perf_counter()
         res = dgseg.run(case, write=False, quiet=True)
@@ -155,22 +125,18 @@ def main(argv=None) -> int:
         changes.update({"mesh.nx": 40, "mesh.nz": 15})
     case = base.replace(changes)
     lim = case.solver.limiter
-    configs = [("numpy", case, "numpy", 1, False), ("numba", case, "numba", 1, False)]
-    if lim == "venkat":
-        configs.append(("numba+venkat-kernel (proposed)", case, "numba", 1, True))
+    configs = [("numpy", case, "numpy", 1), ("numba", case, "numba", 1)]
     if args.threads > 1:
-        configs.append((f"numba-{args.threads}t", case, "numba", args.threads, lim == "venkat"))
+        configs.append((f"numba-{args.threads}t", case, "numba", args.threads))
     if lim != "tvb":
         tvb = case.replace({"solver.limiter": "tvb"})
-        configs += [("tvb/numpy", tvb, "numpy", 1, False), ("tvb/numba", tvb, "numba", 1, False)]
+        configs += [("tvb/numpy", tvb, "numpy", 1), ("tvb/numba", tvb, "numba", 1)]
     # warm-up: compile (or load from numba's cache) every kernel a configuration uses
-    for _, c, backend, threads, patch in configs:
-        run_one(
-            c.replace({"mesh.nx": 4, "mesh.nz": 2, "time.end": 0.05}), "", backend, threads, patch
-        )
+    for _, c, backend, threads in configs:
+        run_one(c.replace({"mesh.nx": 4, "mesh.nz": 2, "time.end": 0.05}), "", backend, threads)
     rows = []
-    for label, c, backend, threads, patch in configs:
-        rows.append(run_one(c, label, backend, threads, patch))
+    for label, c, backend, threads in configs:
+        rows.append(run_one(c, label, backend, threads))
         print(f"{label}: {rows[-1]['wall']:.2f} s, {rows[-1]['rhs_evaluations']} RHS", flush=True)
     # asked of the case format, not of a module's name: modules move, the key stays
     try:

@@ -162,7 +162,7 @@ def main(argv=None) -> int:
                 f"  p={r['p']} L1={[f'{e:.2e}' for e in r['l1']]} "
                 f"orders={[f'{o:.2f}' for o in r['orders']]}"
             )
-    from dgseg.solve import machine_info
+    from dgseg.io.outputs import machine_info
 
     out["machine"] = machine_info()
     outdir = RESULTS if args.outdir is None else Path(args.outdir)

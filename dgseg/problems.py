@@ -33,8 +33,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import dgseg
+from dgseg.dg.fields import project_initial
+from dgseg.dg.timestepping import integrate
 from dgseg.exact import HomogeneousInflow, Solution, column_shocks, field_xz
 from dgseg.physics import LinearShear, SegregationFlux
+from dgseg.runs.compose import build_semidiscretisation, make_limiter
 
 Array = NDArray[np.float64]
 
@@ -242,9 +245,6 @@ def smooth_run(order: int, nz: int, cfl: float) -> dgseg.Result:
         time__end=SMOOTH_T_END,
     )
     # the case format has no smooth initial profile; set it through the solver's own pieces
-    from dgseg.dg.timestepping import integrate
-    from dgseg.solve import build_semidiscretisation, make_limiter, project_initial
-
     semi = build_semidiscretisation(case)
     U0 = project_initial(semi, smooth_phi_initial)
     c0 = time.process_time()
@@ -253,7 +253,7 @@ def smooth_run(order: int, nz: int, cfl: float) -> dgseg.Result:
     )
     cpu = time.process_time() - c0
     summary = {"cpu_time": cpu, "wall_time": st.wall, "rhs_evaluations": st.rhs_evaluations}
-    return dgseg.Result(summary, st.U, semi, case)
+    return dgseg.Result(summary, U=st.U, semi=semi, case=case)
 
 
 # ---------------------------------------------------------------------------- steady section

@@ -1,20 +1,16 @@
-"""pytest fixtures for the DG tests; the shared problems live in ``dgseg.problems``."""
+"""pytest set-up shared by every test; the verification problems live in ``dgseg.problems``.
+
+Hypothesis runs with a fixed profile: ``derandomize`` makes every run draw the same examples (a
+CI failure can be reproduced, and a pass does not depend on luck), and no deadline, since an
+example's time depends on the machine's load, not on the code.
+"""
 
 from __future__ import annotations
 
-import pytest
+import os
 
-# re-exported for the test modules that still import the case builders from here
-from dgseg.problems import (  # noqa: F401
-    COLUMN,
-    SECTION,
-    column_case,
-    l1_error_column,
-    observed_orders,
-    section_case,
-)
+from hypothesis import settings
 
-
-@pytest.fixture
-def tmp_out(tmp_path):
-    return tmp_path / "out"
+settings.register_profile("ci", derandomize=True, deadline=None, max_examples=100)
+settings.register_profile("explore", deadline=None, max_examples=2000)
+settings.load_profile(os.environ.get("DGSEG_HYPOTHESIS_PROFILE", "ci"))

@@ -9,7 +9,7 @@ time-dependent solver against the x-march, and the upper shock of figure 2(a-d).
 
 import numpy as np
 import pytest
-from conftest import section_case
+from dgseg.steady import march_x, run_steady
 from test_riemann import brute_force
 
 import dgseg
@@ -18,7 +18,7 @@ from dgseg.dg.riemann import godunov_flux, upwind_flux
 from dgseg.dg.semidiscretisation import Section2D
 from dgseg.dg.tables import gauss, tables_1d, tables_2d
 from dgseg.physics import BagnoldProfile, BagnoldSegregationFlux, bagnold_S
-from dgseg.steady import march_x, run_steady
+from dgseg.problems import section_case
 
 FIG2 = {"s": 1.26, "r": 0.5, "a": 3.0, "M": 0.1}  # s^a - r = 1.5, S(0) = 0.15, k = 2.0004
 

@@ -3,10 +3,10 @@
 from pathlib import Path
 
 import pytest
-from conftest import SECTION, section_case
 
 import dgseg
 from dgseg.case import Case
+from dgseg.problems import SECTION, section_case
 
 DOC = (Path(__file__).parents[1] / "docs" / "case-format.md").read_text()
 

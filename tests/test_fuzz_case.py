@@ -3,12 +3,12 @@
 
 import tomllib
 
-from conftest import SECTION
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import dgseg
 from dgseg.case import TABLES
+from dgseg.problems import SECTION
 
 scalars = st.one_of(
     st.none(),

@@ -8,11 +8,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import column_case, section_case
 
 import dgseg
 from dgseg.dg.fields import output_mesh
 from dgseg.io.xdmf import read_series
+from dgseg.problems import column_case, section_case
 
 REQUIRED_JSON = {
     "version",

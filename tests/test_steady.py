@@ -14,11 +14,12 @@ import pytest
 
 import dgseg
 import dgseg.errors
-import dgseg.solve
+from dgseg.dg.fields import output_mesh
 from dgseg.exact import field_xz, steady_solution
 from dgseg.physics import LinearShear, SegregationFlux
 from dgseg.problems import observed_orders, section_case
-from dgseg.steady import march_x, run_steady, x_quadrature
+from dgseg.runs.compose import build_semidiscretisation
+from dgseg.runs.steady import march_x, run_steady, x_quadrature
 
 # k = 1: Gray & Thornton's flux; k = 2: s = 2, a = 1 (S = 1.5 either way)
 K_CHANGES = {
@@ -118,7 +119,7 @@ def test_psi_meshes_agree_with_exact():
 def test_species_flux_conserved_along_x(psi_mesh):
     """``int_0^1 phi dpsi`` is the same at every station (walls at psi = 0, 1): round-off."""
     case = make_case("normally-graded", 0.0, 2, 10)
-    semi = dgseg.solve.build_semidiscretisation(case)
+    semi = build_semidiscretisation(case)
     _, _, xs = x_quadrature(semi, 3)
     m = march_x(case, semi, xs, psi_mesh=psi_mesh)
     fluxes = np.array([m.march.flux_integral(U) for U in m.states])
@@ -156,7 +157,7 @@ def test_outputs_like_a_transient_run(tmp_path):
         assert f["raw/000000/march_coefficients"].shape[0] == f["raw/000000/march_x"].shape[0]
     np.testing.assert_array_equal(U, res.U)
     # the point field is the coefficients at each element's own sub-cell nodes
-    omesh = dgseg.solve.output_mesh(res.semi, case.output.subcells)
+    omesh = output_mesh(res.semi, case.output.subcells)
     np.testing.assert_array_equal(pts, omesh.points)
     np.testing.assert_allclose(phi_pts, omesh.values(res.U), rtol=0, atol=1e-15)
     assert res.paths["xdmf"].read_text().count("<Grid Name=") >= 1

@@ -17,7 +17,7 @@ import pytest
 import dgseg
 from dgseg.dg.fields import project_initial
 from dgseg.dg.timestepping import integrate
-from conftest import observed_orders
+from dgseg.problems import observed_orders
 from dgseg.runs.compose import build_semidiscretisation
 
 T = 0.1

@@ -302,4 +302,4 @@ def run_steady(
             f"wall {summary['wall_time']:.2f} s",
             file=sys.stderr,
         )
-    return Result(summary, paths, U, semi, case)
+    return Result(summary, paths, U=U, semi=semi, case=case)

@@ -170,7 +170,7 @@ def run_transient(
         summary.update(errors_against_exact(case, semi, final.U, final.t))
         if write:
             write_summary(paths["json"], summary)
-    return Result(summary, paths, final.U, semi, case)
+    return Result(summary, paths, U=final.U, semi=semi, case=case)
 
 
 def _restart_state(paths, writer: XdmfSeriesWriter, semi) -> tuple[Array, float, float, float]:
