@@ -23,8 +23,9 @@ from dgseg.problems import (
 @pytest.mark.parametrize("k", [1.0, 2.0, 0.125])
 @pytest.mark.parametrize("order", [0, 1])
 def test_column_shocks_speeds_and_final_state(phi0, k, order):
-    """Both shocks within one element of the exact heights at two times (so their speeds are
-    right to 2h/dt), full segregation with the interface at z = phi0 afterwards, mass to
+    """Both shocks within 0.2 h of the exact heights at two times (measured at most 0.075 h over
+    the twelve set-ups; a 3 % error in a shock speed moves the upper shock by 1.9 h or more),
+    full segregation with the interface at z = phi0 afterwards, mass to
     round-off and 0 <= phi <= 1."""
     S, nz = 1.0, 100
     h = 1.0 / nz
@@ -35,8 +36,8 @@ def test_column_shocks_speeds_and_final_state(phi0, k, order):
         t = frac * t_s
         res, low, up, exact = column_shock_heights(k, phi0, nz, order, t, z, S)
         assert low.size == 1 and up.size == 1
-        assert abs(low[0] - exact["psi1"]) < h
-        assert abs(up[0] - exact["psi2"]) < h
+        assert abs(low[0] - exact["psi1"]) < 0.2 * h
+        assert abs(up[0] - exact["psi2"]) < 0.2 * h
         assert res.summary["mass_balance"] < 1e-13
         assert res.summary["phi_min"] >= -1e-14 and res.summary["phi_max"] <= 1 + 1e-14
     res = column_run(k, phi0, nz, order, 3.0 * t_s, S)

@@ -22,8 +22,9 @@ from dgseg.problems import (
 
 @pytest.mark.parametrize("alpha", [0.0, 0.5])
 def test_steady_shocks_on_exact_lines(alpha):
-    """psi1, psi2 (before x_s) and psi3 = phi0 (after) within one element height, x_s within
-    one element length (from the intersection of the fitted numerical shock lines)."""
+    """psi1, psi2 (before x_s) within 0.45 hz and psi3 = phi0 (after) within 0.3 hz, x_s within
+    0.55 hx (from the intersection of the fitted numerical shock lines).  Measured: 0.31 hz,
+    0.17 hz and 0.38 hx at most over both alphas."""
     nx, nz = 56, 40
     case, res = section_steady(alpha, nx, nz)
     assert res.summary["steady"], res.summary["steady_rate"]
@@ -31,12 +32,12 @@ def test_steady_shocks_on_exact_lines(alpha):
     hx, hz = lines["hx"], lines["hz"]
     for low, up, z1, z2 in zip(lines["low"], lines["up"], lines["z1"], lines["z2"], strict=True):
         assert low.size == 1 and up.size == 1
-        assert abs(low[0] - z1) < hz
-        assert abs(up[0] - z2) < hz
+        assert abs(low[0] - z1) < 0.45 * hz
+        assert abs(up[0] - z2) < 0.45 * hz
     # triple point: where the straight fits of psi1(x) and psi2(x) meet
-    assert abs(lines["x_s"] - lines["x_s_exact"]) < hx
+    assert abs(lines["x_s"] - lines["x_s_exact"]) < 0.55 * hx
     for iface in lines["interface"]:
-        assert iface.size == 1 and abs(iface[0] - lines["z3"]) < hz
+        assert iface.size == 1 and abs(iface[0] - lines["z3"]) < 0.3 * hz
     assert res.summary["mass_balance"] < 1e-12
     assert res.summary["phi_min"] >= -1e-14 and res.summary["phi_max"] <= 1 + 1e-14
 
