@@ -42,6 +42,9 @@ SS = [1e-3, -1e-3, 1.0, -1.0, 1e3, -1e3]
 PHIS = [0.0, 1e-12, 0.5, 1.0 - 1e-12, 1.0]
 ORDERS = [0, 1, 2, 3]
 MESHES = [10, 40]
+# the column's L1 error against the exact solution (two shocks in flight), in element heights:
+# the worst entry of the full matrix measured 1.33 h (p = 0, nz = 10)
+L1_BOUND = 1.5
 
 
 def column_doc(s, a, S, phi, p, nz, cfl=0.9, zero_S=False):
@@ -107,8 +110,8 @@ def check(doc: dict, compare: bool, above_limit: bool) -> dict:
         h = 1.0 / doc["mesh"]["nz"]
         err = errors_against_exact(case, res.semi, res.U, s["final_time"])["l1_error"]
         row["l1_error"] = err
-        row["l1_bound"] = 2.5 * h
-        ok &= err <= 2.5 * h
+        row["l1_bound"] = L1_BOUND * h
+        ok &= err <= L1_BOUND * h
     row["ok"] = bool(ok)
     return row
 
@@ -128,9 +131,14 @@ def matrix(quick: bool) -> list[tuple[dict, bool, bool]]:
         entries.append((column_doc(s, a, 1e3, 0.3, p, 20, cfl=1.5), False, True))
     if quick:  # a fixed sample of the coarse-mesh entries
         coarse = [e for e in entries if e[0]["mesh"]["nz"] <= 20]
+        # 30 whose exact solution is not constant (a fill of 0.5 with S != 0: two shocks in
+        # flight, so the L1 check can fail) and 10 of the others
+        shocked = [e for e in coarse if e[1] and e[0]["initial"]["phi"] == 0.5]
+        rest = [e for e in coarse if e not in shocked]
         rng = np.random.default_rng(2026)
-        pick = rng.choice(len(coarse), size=40, replace=False)
-        entries = [coarse[i] for i in sorted(pick)]
+        pick = rng.choice(len(shocked), size=30, replace=False)
+        other = rng.choice(len(rest), size=10, replace=False)
+        entries = [shocked[i] for i in sorted(pick)] + [rest[i] for i in sorted(other)]
     return entries
 
 

@@ -22,10 +22,13 @@ def test_matrix_entry_is_green(entry):
     assert row["ok"], row
 
 
-def test_above_the_cfl_limit_stops_with_a_message_or_stays_stable():
-    """cfl = 3 on a Bagnold section with p = 3: a clear stop naming the time and the remedy."""
-    doc = stability.section_doc(3, "bagnold", 3.0, 1.0)
+@pytest.mark.parametrize("profile", ["linear", "bagnold"])
+def test_above_the_cfl_limit_a_p0_section_stops_with_a_message(profile):
+    """cfl = 3 on a p = 0 section: the means leave [0, 1] (no limiter can help p = 0) and the
+    run stops with a message naming the time and the remedy, which the matrix counts as green
+    above the limit only."""
+    doc = stability.section_doc(0, profile, 3.0, 0.6)
     row = stability.check(doc, False, True)
-    assert row["ok"]
-    if row["outcome"] == "stopped":
-        assert "at t = " in row["message"] and "reduce solver.cfl" in row["message"]
+    assert row["outcome"] == "stopped", row
+    assert row["ok"] and not stability.check(doc, False, False)["ok"]
+    assert "at t = " in row["message"] and "reduce solver.cfl" in row["message"]
