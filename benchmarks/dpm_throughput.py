@@ -7,7 +7,7 @@
 
 For each row the chute is built (rough base, fill) and run until the flow has developed
 (``--develop`` time units); then ``--reps`` rounds each time ``--steps`` steps on 1 thread and
-on 2 threads (a team of threads, ``kernels.advance_team``), interleaved so that both see the
+on 2 threads (a team of threads, ``stepping.advance_team``), interleaved so that both see the
 same machine. The table gives the median rate per thread count and the median over rounds of
 the 2-thread / 1-thread ratio of one round (the host is shared: single runs vary by 1.5x).
 Writes benchmarks/results/dpm_throughput{,_scaling,_nosort,_quick}.{json,png}.

@@ -181,7 +181,7 @@ def test_renumbering_keeps_every_particle_and_its_spring(developed):
     """A run that renumbers particles in cell order at each rebuild and one that never does
     follow the same trajectory, compared particle by particle through ``input_order``: only
     the summation order of the forces differs (1e-16 relative, grown to at most 1e-9 here).
-    With the sign flip of swapped springs removed from ``kernels.rebuild`` this test fails.
+    With the sign flip of swapped springs removed from ``neighbours.rebuild`` this test fails.
     """
     a, b = clone(developed, 1), clone(developed, 1)
     b.sort_by_cell = False

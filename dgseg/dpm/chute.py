@@ -1,6 +1,7 @@
 """The chute of the paper's section 4: rough base, bidisperse fill, inclined periodic box.
 
-Units: mean diameter d_m = 1, mean particle mass 1 (density 6/pi), g = 1 (REFERENCE.md section 4).
+Units: mean diameter d_m = 1, mean particle mass 1 (density 6/pi), g = 1
+(docs/equations.md section 4).
 Coordinates: x downslope, y across, z normal to the chute; after the base is built its top (the
 upper edge of the kept slice of particle centres) is at z = 0, which is where the centres of mass
 are measured from.

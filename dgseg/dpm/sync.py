@@ -1,5 +1,5 @@
 """Atomics and a spin barrier for numba, so a team of threads can run many time steps inside one
-parallel region (``kernels.advance_team``).
+parallel region (``stepping.advance_team``).
 
 numba has no atomics of its own; these intrinsics emit LLVM's ``atomicrmw``, ``cmpxchg`` and
 atomic load/store on an element of an int64 array (LLVM Language Reference, "Atomic Memory

@@ -1,7 +1,8 @@
-"""Particle system and time stepping around the numba kernels (``kernels.py``).
+"""Particle system and time stepping around the numba kernels (``neighbours.py``, ``contacts.py``,
+``stepping.py``).
 
 ``pair_tables`` gives the linear spring-dashpot constants of every species pair from the contact
-duration and restitution with the pair's reduced mass (REFERENCE.md section 4); ``Simulation``
+duration and restitution with the pair's reduced mass (docs/equations.md section 4); ``Simulation``
 owns the arrays and advances them.
 """
 
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import kernels, sync
+from . import neighbours, stepping, sync
 
 
 class BlowUp(RuntimeError):
@@ -53,7 +54,7 @@ def pair_tables(species_mass, tc: float, restitution: float):
 
 class TeamChoice:
     """Whether a multi-threaded ``Simulation`` runs its next slice of steps as a team of threads
-    (``kernels.advance_team``) or on one thread doing every chunk (``kernels.advance``); both
+    (``stepping.advance_team``) or on one thread doing every chunk (``stepping.advance``); both
     give the same numbers bit for bit, so the choice is only about speed.
 
     On an idle machine the team is faster (1.5-1.8x on two cores); when another job shares a
@@ -175,7 +176,7 @@ class Simulation:
         self.overlap_limit = float(overlap_limit)
         self.sort_by_cell = bool(sort_by_cell)
         # ident[k]: the number (in ``order``) of the flowing particle now stored at k; list
-        # rebuilds renumber the flowing particles when ``sort_by_cell`` (kernels.rebuild)
+        # rebuilds renumber the flowing particles when ``sort_by_cell`` (neighbours.rebuild)
         self.ident = np.arange(self.nflow, dtype=np.int64)
         self.time = 0.0
         self.steps = 0
@@ -222,7 +223,7 @@ class Simulation:
 
     def _rebuild(self) -> None:
         while True:
-            n = kernels.rebuild(
+            n = neighbours.rebuild(
                 self.x,
                 self.v,
                 self.w,
@@ -259,7 +260,7 @@ class Simulation:
             self._grow_lists(n)
 
     def _forces(self, hdt: float) -> None:
-        kernels.forces_all(
+        stepping.forces_all(
             self.x,
             self.v,
             self.w,
@@ -306,7 +307,7 @@ class Simulation:
 
     # -- stepping ------------------------------------------------------------------------------
     def _kernel_args(self, nsteps: int) -> tuple:
-        """The arguments of ``kernels.advance`` / ``advance_team`` for ``nsteps`` steps."""
+        """The arguments of ``stepping.advance`` / ``advance_team`` for ``nsteps`` steps."""
         return (
             nsteps,
             self.dt,
@@ -359,16 +360,16 @@ class Simulation:
         taking a step, so that a timed run does not count the one-off compilation (about 15 s
         for one thread and 14 s more for the team on a fresh install)."""
         args = self._kernel_args(0)
-        kernels.advance(*args)
+        stepping.advance(*args)
         if self.threads > 1 and self.team:
             self._run_team(args)
 
     def _run_team(self, args: tuple) -> bool:
-        """``kernels.advance_team(*args)``; False (and the team given up for good) when its
+        """``stepping.advance_team(*args)``; False (and the team given up for good) when its
         threads did not all start (OMP_DYNAMIC, a thread limit): then nothing was done."""
         numba.set_num_threads(self.threads)
         self.sync[:] = 0
-        kernels.advance_team(*args)
+        stepping.advance_team(*args)
         if self.sync[sync.PRESENT] < sync.ABORTED:
             return True
         self.team = False
@@ -388,7 +389,7 @@ class Simulation:
             # same numbers
             team = team and self._run_team(args)
             if not team:
-                kernels.advance(*args)
+                stepping.advance(*args)
             status, done, who, nreb = (int(q) for q in self.istate[:4])
             if self.threads > 1:
                 self.choice.record(team, done, time.perf_counter() - t0)
@@ -399,9 +400,9 @@ class Simulation:
             left -= done
             self.steps += done
             self.time += done * self.dt
-            if status == kernels.OK:
+            if status == stepping.OK:
                 continue
-            if status == kernels.NEED_CAPACITY:
+            if status == stepping.NEED_CAPACITY:
                 self._grow_lists(who)
                 self._rebuild()
                 self._forces(0.5 * self.dt)
@@ -409,14 +410,14 @@ class Simulation:
                 self.steps += 1
                 self.time += self.dt
                 continue
-            t = self.time + (self.dt if status != kernels.OVERLAP else 0.0)
+            t = self.time + (self.dt if status != stepping.OVERLAP else 0.0)
             pid = self.particle_id(who)
-            if status == kernels.OVERLAP:
+            if status == stepping.OVERLAP:
                 msg = (
                     f"blow-up at t = {t:.6g}: particle {pid} overlaps by {ov:.3g} of a "
                     f"diameter (limit {self.overlap_limit:g}); reduce dt or check the input"
                 )
-            elif status == kernels.NONFINITE:
+            elif status == stepping.NONFINITE:
                 msg = f"blow-up at t = {t:.6g}: particle {pid} has a non-finite position"
             else:
                 msg = f"blow-up at t = {t:.6g}: a particle escaped far above the box"
