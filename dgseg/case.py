@@ -5,8 +5,10 @@ any work starts and stops at the first problem with a :class:`dgseg.errors.CaseE
 names the key, the value and what is allowed.  ``docs/case-format.md`` documents every key;
 ``tests/test_case.py`` checks that the two agree.
 
-``kind = "dpm"`` and ``kind = "sweep"`` cases belong to the particle model and are validated by
-``dgseg.dpm``; only their top-level keys are looked at here.
+The keys are declared on the engine of ``dgseg.schema``.  ``kind = "dpm"`` and ``kind = "sweep"``
+cases belong to the particle model: their ``[dpm]`` and ``[sweep]`` tables are declared and
+checked by ``dgseg.dpm.params`` on the same engine and land resolved in ``case.data``
+(docs/case-format-dpm.md).
 """
 
 from __future__ import annotations
@@ -16,90 +18,14 @@ import math
 import os
 import re
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .dpm import params as dpm_params
 from .errors import CaseError, unknown_key_error
-
-REQUIRED = object()  # marker: the key has no default
-ABSENT = object()  # marker: optional key without a default (absent from the resolved case)
-
-
-@dataclass(frozen=True)
-class Key:
-    """One case key: its type, default and allowed values or range."""
-
-    kind: str  # "str", "float", "int", "choice"
-    default: Any = REQUIRED
-    choices: tuple[str, ...] = ()
-    lo: float = -math.inf
-    hi: float = math.inf
-    lo_open: bool = False
-    hi_open: bool = False
-    doc: str = ""
-
-    def allowed(self) -> str:
-        """Human description of the allowed values."""
-        if self.kind == "choice":
-            return "one of " + ", ".join(f'"{c}"' for c in self.choices)
-        if self.kind == "str":
-            return "a string"
-        if self.kind == "bool":
-            return "true or false"
-        if self.kind == "floatlist":
-            return "a list of numbers"
-        what = "an integer" if self.kind == "int" else "a number"
-        lo = "" if self.lo == -math.inf else f"{self.lo:g} {'<' if self.lo_open else '<='} "
-        hi = "" if self.hi == math.inf else f" {'<' if self.hi_open else '<='} {self.hi:g}"
-        rng = f"{lo}value{hi}" if (lo or hi) else ""
-        return f"{what}" + (f" with {rng}" if rng else "")
-
-    def check(self, name: str, value: Any) -> Any:
-        """The validated value, or a CaseError naming ``name``."""
-        if self.kind in ("str", "choice"):
-            if not isinstance(value, str):
-                raise CaseError(name, value, self.allowed())
-            if self.kind == "choice" and value not in self.choices:
-                raise CaseError(name, value, self.allowed())
-            return value
-        if self.kind == "bool":
-            if not isinstance(value, bool):
-                raise CaseError(name, value, self.allowed())
-            return value
-        if self.kind == "floatlist":
-            ok = isinstance(value, list) and all(
-                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-                for v in value
-            )
-            if not ok or any(v < self.lo or v > self.hi for v in value):
-                raise CaseError(name, value, self.allowed() + _range_text(self))
-            return [float(v) for v in value]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise CaseError(name, value, self.allowed())
-        if self.kind == "int" and not isinstance(value, int):
-            raise CaseError(name, value, self.allowed())
-        if not math.isfinite(value):
-            raise CaseError(name, value, self.allowed())
-        below = value <= self.lo if self.lo_open else value < self.lo
-        above = value >= self.hi if self.hi_open else value > self.hi
-        if below or above:
-            raise CaseError(name, value, self.allowed())
-        return float(value) if self.kind == "float" else int(value)
-
-
-def _range_text(key: Key) -> str:
-    lo = "" if key.lo == -math.inf else f" >= {key.lo:g}"
-    hi = "" if key.hi == math.inf else f" <= {key.hi:g}"
-    return f" (each{lo}{' and' if lo and hi else ''}{hi})" if (lo or hi) else ""
-
-
-def _choice(default: Any, *choices: str, doc: str = "") -> Key:
-    return Key("choice", default, choices=choices, doc=doc)
-
-
-POSITIVE = {"lo": 0.0, "lo_open": True}
-FRACTION = {"lo": 0.0, "hi": 1.0}
+from .schema import ABSENT, FRACTION, POSITIVE, REQUIRED, Key, check_table
+from .schema import choice as _choice
+from .schema import schema_markdown as _schema_markdown
 
 TOP: dict[str, Key] = {
     "name": Key("str", doc="basename of the outputs (letters, digits, '.', '_', '-')"),
@@ -291,24 +217,6 @@ class Case:
         return f"Case({self.data.get('name')!r}, kind={self.data.get('kind')!r})"
 
 
-def _check_table(table: str, given: Any, allowed_keys: dict[str, Key]) -> dict[str, Any]:
-    if not isinstance(given, dict):
-        raise CaseError(table, given, "must be a table ([" + table + "])")
-    out: dict[str, Any] = {}
-    for key in given:
-        if key not in allowed_keys:
-            raise unknown_key_error(f"{table}.{key}", allowed_keys)
-    for key, spec in allowed_keys.items():
-        name = f"{table}.{key}"
-        if key in given:
-            out[key] = spec.check(name, given[key])
-        elif spec.default is REQUIRED:
-            raise CaseError(name, "<missing>", f"required: {spec.allowed()} ({spec.doc})")
-        elif spec.default is not ABSENT:
-            out[key] = spec.default
-    return out
-
-
 def validate(doc: dict[str, Any]) -> dict[str, Any]:
     """Validate a case document; returns the resolved dict (see module docstring)."""
     if not isinstance(doc, dict):
@@ -320,7 +228,8 @@ def validate(doc: dict[str, Any]) -> dict[str, Any]:
     if not NAME_RE.match(name):
         raise CaseError("name", name, "letters, digits, '.', '_' and '-', starting with a letter")
     if kind in ("dpm", "sweep"):
-        return {"name": name, "kind": kind, "_input": copy.deepcopy(doc)}
+        # the particle tables, fully checked on the same engine (dgseg.dpm.params)
+        return {"name": name, "kind": kind, **dpm_params.resolve(kind, doc)}
 
     top_keys = set(TOP)
     for key, value in doc.items():
@@ -352,7 +261,7 @@ def validate(doc: dict[str, Any]) -> dict[str, Any]:
         if table not in allowed or (table == "plot" and "plot" not in doc):
             continue
         keys = mesh_keys if table == "mesh" else TABLES[table]
-        data[table] = _check_table(table, doc.get(table, {}), keys)
+        data[table] = check_table(table, doc.get(table, {}), keys)
     plot = data.get("plot", {})
     if plot.get("figure") == "shock-lines" and (kind, scene) != ("exact", "xz"):
         raise CaseError("plot.figure", "shock-lines", "only for kind = 'exact', scene = 'xz'")
@@ -407,7 +316,7 @@ def _resolve_flow(data: dict[str, Any]) -> None:
 
 
 def _resolve_solver(data: dict[str, Any]) -> None:
-    solver = data.setdefault("solver", _check_table("solver", {}, TABLES["solver"]))
+    solver = data.setdefault("solver", check_table("solver", {}, TABLES["solver"]))
     if data["time"]["mode"] == "steady" and data["scene"] != "xz":
         raise CaseError("time.mode", "steady", "only for scene 'xz' (the column has no x)")
     p = solver["order"]
@@ -425,25 +334,7 @@ def _resolve_solver(data: dict[str, Any]) -> None:
 
 def schema_markdown() -> str:
     """The key tables of ``docs/case-format.md`` (``python -m dgseg.case`` prints them)."""
-
-    def default(k: Key) -> str:
-        if k.default is REQUIRED:
-            return "required"
-        if k.default is ABSENT:
-            return "—"
-        if isinstance(k.default, bool):
-            return f"`{str(k.default).lower()}`"
-        return "`" + repr(k.default).replace("'", '"') + "`"
-
-    head = ["| key | default | allowed | meaning |", "|---|---|---|---|"]
-    rows = list(head)
-    rows += [f"| `{n}` | {default(k)} | {k.allowed()} | {k.doc} |" for n, k in TOP.items()]
-    for table, keys in TABLES.items():
-        rows += ["", f"### `[{table}]`", "", *head]
-        rows += [
-            f"| `{table}.{n}` | {default(k)} | {k.allowed()} | {k.doc} |" for n, k in keys.items()
-        ]
-    return "\n".join(rows) + "\n"
+    return _schema_markdown(TOP, TABLES.items())
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -45,3 +45,62 @@ def test_resolved_case_fills_defaults():
         "cfl": 0.9,
         "integrator": "ssprk3",
     }
+
+
+# -- particle cases on the same engine ---------------------------------------------------------
+
+DPM_DOC = (Path(__file__).parents[1] / "docs" / "case-format-dpm.md").read_text()
+
+
+def test_dpm_case_tables_are_validated_and_resolved():
+    case = Case.from_dict({"name": "p", "kind": "dpm", "dpm": {"size_ratio": 1.4, "tc": 0.01}})
+    assert case.dpm.size_ratio == 1.4 and case.dpm.dt == pytest.approx(0.01 / 50)
+    assert case.data["dpm"]["box"] == [20.0, 10.0, 10.0]
+    assert case.replace({"dpm.end": 100.0}).dpm.snapshot_every == pytest.approx(5.0)
+    for change, key in [
+        ({"size_ratio": 0.1}, "dpm.size_ratio"),  # a plain range
+        ({"box": [20.0, 10.0]}, "dpm.box"),  # a custom key
+        ({"tc": 0.005, "dt": 0.001}, "dpm.dt"),  # a check across keys
+        ({"sise_ratio": 1.0}, "dpm.sise_ratio"),  # unknown
+    ]:
+        with pytest.raises(dgseg.CaseError) as err:
+            Case.from_dict({"name": "p", "kind": "dpm", "dpm": change})
+        assert err.value.key == key and "\n" not in str(err.value)
+
+
+def test_sweep_case_tables_are_validated_and_resolved():
+    doc = {
+        "name": "sw",
+        "kind": "sweep",
+        "sweep": {"size_ratios": [1.2, 0.8], "density_ratios": [1.0]},
+        "dpm": {"box": [6.0, 4.0, 3.0], "end": 1.0},
+    }
+    case = Case.from_dict(doc)
+    assert case.sweep.size_ratios == [0.8, 1.2] and case.dpm.end == 1.0
+    assert case.data["dpm"]["size_ratio"] is None  # set per point
+    with pytest.raises(dgseg.CaseError) as err:
+        Case.from_dict({**doc, "sweep": {"size_ratios": [1.0]}})
+    assert err.value.key == "sweep.density_ratios"
+    with pytest.raises(dgseg.CaseError) as err:
+        Case.from_dict({**doc, "dpm": {"density_ratio": 2.0}})
+    assert err.value.key == "dpm.density_ratio"
+
+
+def test_every_dpm_key_is_documented():
+    from dgseg.dpm.params import DPM_KEYS, SWEEP_KEYS
+
+    for key in DPM_KEYS:
+        assert f"| `{key}` |" in DPM_DOC, key
+    for key in SWEEP_KEYS:
+        assert f"| `sweep.{key}` |" in DPM_DOC, key
+
+
+def test_engine_messages_name_key_value_and_range():
+    from dgseg.schema import Key, check_table
+
+    keys = {"n": Key("int", 1, lo=0, hi=2**31 - 1), "x": Key("float", 0.5, lo=0.0, lo_open=True)}
+    assert check_table("t", {"n": 3}, keys) == {"n": 3, "x": 0.5}
+    with pytest.raises(dgseg.CaseError, match=r"t.n = 1.5: an integer with 0 <= value <= 2147"):
+        check_table("t", {"n": 1.5}, keys)
+    with pytest.raises(dgseg.CaseError, match=r"t.x = 0.0: a number with 0 < value$"):
+        check_table("t", {"x": 0.0}, keys)

@@ -35,20 +35,20 @@ def doc(name="t", **dpm):
 
 BAD = [
     ({"size_ratoi": 1.2}, "dpm.size_ratoi", "did you mean 'size_ratio'"),
-    ({"size_ratio": 0.1}, "dpm.size_ratio", r"\[0.2, 5\]"),
+    ({"size_ratio": 0.1}, "dpm.size_ratio", "0.2 <= value <= 5"),
     ({"size_ratio": "big"}, "dpm.size_ratio", "number"),
-    ({"density_ratio": -1.0}, "dpm.density_ratio", r"\[0.05, 20\]"),
-    ({"phi": 1.0}, "dpm.phi", r"\(0, 1\)"),
+    ({"density_ratio": -1.0}, "dpm.density_ratio", "0.05 <= value <= 20"),
+    ({"phi": 1.0}, "dpm.phi", "0 < value < 1"),
     ({"box": [20.0, 10.0]}, "dpm.box", "length, width, height"),
     ({"box": [2.0, 10.0, 10.0]}, "dpm.box", "length must be"),
     ({"phi": 0.001, "box": [4.0, 4.0, 1.0]}, "dpm.box", "each species needs at least one"),
     ({"box": [400.0, 400.0, 100.0]}, "dpm.box", "at most"),
-    ({"angle": 75.0}, "dpm.angle", r"\[0, 60\]"),
-    ({"restitution": 0.0}, "dpm.restitution", r"\(0, 1\]"),
+    ({"angle": 75.0}, "dpm.angle", "0 <= value <= 60"),
+    ({"restitution": 0.0}, "dpm.restitution", "0 < value <= 1"),
     ({"tc": 0.005, "dt": 0.001}, "dpm.dt", "at most tc/10"),
     ({"end": 1.0, "save_every": 2.0}, "dpm.save_every", "at most end"),
     ({"seed": 1.5}, "dpm.seed", "integer"),
-    ({"threads": 0}, "dpm.threads", r"\[1, 256\]"),
+    ({"threads": 0}, "dpm.threads", "1 <= value <= 256"),
     ({"snapshot_every": 1e-6}, "dpm.snapshot_every", "snapshots"),
     ({"steady_window": 0.01}, "dpm.steady_window", "4 measurements"),
 ]
@@ -354,3 +354,22 @@ def test_team_fraction_reports_the_team_steps(tmp_path):
     team_steps = res["team_fraction"] * res["steps"]
     assert team_steps == pytest.approx(round(team_steps), abs=1e-6)
     assert 500 <= round(team_steps) <= res["steps"]
+
+
+def test_case_module_loads_no_particle_kernels():
+    """``dgseg.case`` validates particle cases through ``dgseg.dpm.params`` alone: the package
+    ``dgseg.dpm`` loads its run, kernels and writers only when they are asked for."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, dgseg.case, dgseg.dpm\n"
+        "assert 'dgseg.dpm.params' in sys.modules\n"
+        "heavy = [m for m in ('dgseg.dpm.run', 'dgseg.dpm.stepping', 'dgseg.dpm.sweep') "
+        "if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "assert dgseg.dpm.run_dpm_case.__module__ == 'dgseg.dpm.run'\n"
+        "assert dgseg.dpm.BlowUp.__module__ == 'dgseg.dpm.system'\n"
+        "assert dgseg.dpm.run_sweep_case.__module__ == 'dgseg.dpm.sweep'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

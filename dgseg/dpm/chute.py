@@ -10,48 +10,18 @@ are measured from.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
+from .mixture import RHO_M, Mixture
 from .system import Contact, Simulation
 
-RHO_M = 6.0 / math.pi
 BASE_RADIUS = 0.5
 
 
 class FillError(ValueError):
     """The requested particles cannot be placed (raised before any simulation)."""
-
-
-@dataclass(frozen=True)
-class Mixture:
-    """Diameters, densities and counts of the bidisperse fill (section 4.1, eq. 4.2)."""
-
-    d1: float
-    d2: float
-    rho1: float
-    rho2: float
-    n1: int
-    n2: int
-
-    @classmethod
-    def paper(cls, size_ratio: float, density_ratio: float, phi: float, volume: float):
-        s, r = size_ratio, density_ratio
-        d1 = 1.0 / (phi + (1.0 - phi) * s)
-        rho1 = RHO_M / (phi + (1.0 - phi) * r)
-        n1 = int(phi * volume / d1**3)
-        n2 = int((1.0 - phi) * volume / (s * d1) ** 3)
-        return cls(d1, s * d1, rho1, r * rho1, n1, n2)
-
-    @property
-    def m1(self) -> float:
-        return self.rho1 * math.pi / 6.0 * self.d1**3
-
-    @property
-    def m2(self) -> float:
-        return self.rho2 * math.pi / 6.0 * self.d2**3
 
 
 @njit(cache=True)

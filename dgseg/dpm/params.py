@@ -1,50 +1,24 @@
 """Validation of ``kind = "dpm"`` and ``kind = "sweep"`` case documents (docs/case-format-dpm.md).
 
-Every key has a default and an allowed range; anything else raises ``CaseError`` naming the
-dotted key, before any work is done.
+The keys are declared on the case-schema engine (``dgseg.schema``): every key has a default and
+an allowed range; anything else raises ``CaseError`` naming the dotted key, before any work is
+done.  The box triple and the ratio lists are custom keys; the checks that relate keys to one
+another (``dt <= tc/10``, the particle counts of ``Mixture``, ...) follow the table check.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import os
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 from ..errors import CaseError, unknown_key_error
-from .chute import Mixture
+from ..schema import REQUIRED, Key, check_table
+from .mixture import Mixture
 
 MAX_PARTICLES = 400_000
 MAX_SNAPSHOTS = 5_000
-
-
-@dataclass(frozen=True)
-class Key:
-    default: Any
-    check: Callable[[str, Any], Any]
-    doc: str
-
-
-def _number(lo=None, hi=None, lo_open=False, hi_open=False, integer=False):
-    def check(key, value):
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise CaseError(key, value, "must be a number" if not integer else "must be an integer")
-        if integer and not isinstance(value, int):
-            raise CaseError(key, value, "must be an integer")
-        if not math.isfinite(value):
-            raise CaseError(key, value, "must be finite")
-        lo_bad = lo is not None and (value <= lo if lo_open else value < lo)
-        hi_bad = hi is not None and (value >= hi if hi_open else value > hi)
-        if lo_bad or hi_bad:
-            left = "(" if lo_open else "["
-            right = ")" if hi_open else "]"
-            lo_s = "-inf" if lo is None else f"{lo:g}"
-            hi_s = "inf" if hi is None else f"{hi:g}"
-            raise CaseError(key, value, f"must be in {left}{lo_s}, {hi_s}{right}")
-        return int(value) if integer else float(value)
-
-    return check
 
 
 def _box(key, value):
@@ -73,61 +47,68 @@ def _ratios(key, value):
     return sorted(out)
 
 
+def _number(default: Any, lo: float, hi: float = math.inf, doc: str = "", **kw: Any) -> Key:
+    return Key("float", default, lo=lo, hi=hi, doc=doc, **kw)
+
+
+POSITIVE = {"lo": 0.0, "lo_open": True}
+
 DPM_KEYS: dict[str, Key] = {
-    "size_ratio": Key(1.0, _number(0.2, 5.0), "s = d2/d1"),
-    "density_ratio": Key(1.0, _number(0.05, 20.0), "r = rho2/rho1"),
-    "phi": Key(0.5, _number(0.0, 1.0, lo_open=True, hi_open=True), "volume fraction of species 1"),
-    "box": Key([20.0, 10.0, 10.0], _box, "fill box [L, W, H] in mean diameters"),
-    "angle": Key(26.0, _number(0.0, 60.0), "chute inclination in degrees"),
-    "tc": Key(0.005, _number(0.0, 0.1, lo_open=True), "contact duration"),
-    "restitution": Key(0.88, _number(0.0, 1.0, lo_open=True), "normal restitution"),
-    "friction": Key(0.5, _number(0.0, 10.0), "Coulomb friction coefficient"),
-    "dt": Key(None, _number(0.0, None, lo_open=True), "time step (default tc/50)"),
-    "end": Key(2000.0, _number(0.0, 1e6, lo_open=True), "end time"),
-    "save_every": Key(1.0, _number(0.0, None, lo_open=True), "measurement interval"),
+    "size_ratio": _number(1.0, 0.2, 5.0, "s = d2/d1"),
+    "density_ratio": _number(1.0, 0.05, 20.0, "r = rho2/rho1"),
+    "phi": _number(0.5, 0.0, 1.0, "volume fraction of species 1", lo_open=True, hi_open=True),
+    "box": Key(
+        "custom",
+        [20.0, 10.0, 10.0],
+        validate=_box,
+        allowed_text="[length, width, height]: length, width in [4, 500], height in [1, 100]",
+        doc="fill box [L, W, H] in mean diameters",
+    ),
+    "angle": _number(26.0, 0.0, 60.0, "chute inclination in degrees"),
+    "tc": _number(0.005, 0.0, 0.1, "contact duration", lo_open=True),
+    "restitution": _number(0.88, 0.0, 1.0, "normal restitution", lo_open=True),
+    "friction": _number(0.5, 0.0, 10.0, "Coulomb friction coefficient"),
+    "dt": Key("float", None, **POSITIVE, doc="time step", default_text="tc/50"),
+    "end": _number(2000.0, 0.0, 1e6, "end time", lo_open=True),
+    "save_every": Key("float", 1.0, **POSITIVE, doc="measurement interval"),
     "snapshot_every": Key(
-        None, _number(0.0, None, lo_open=True), "snapshot interval (default end/20)"
+        "float", None, **POSITIVE, doc="snapshot interval", default_text="max(end/20, save_every)"
     ),
-    "seed": Key(1, _number(0, 2**31 - 1, integer=True), "random seed"),
-    "skin": Key(0.2, _number(0.01, 1.0), "Verlet skin in mean diameters"),
-    "threads": Key(1, _number(1, 256, integer=True), "numba threads"),
+    "seed": Key("int", 1, lo=0, hi=2**31 - 1, doc="random seed"),
+    "skin": _number(0.2, 0.01, 1.0, "Verlet skin in mean diameters"),
+    "threads": Key("int", 1, lo=1, hi=256, doc="numba threads"),
     "steady_window": Key(
+        "float",
         None,
-        _number(0.0, None, lo_open=True),
-        "shortest steady part (default end/4, at least 4 measurements)",
+        **POSITIVE,
+        doc="shortest steady part",
+        default_text="end/4 (at least 4 measurements)",
     ),
-    "steady_tol": Key(
-        0.02, _number(0.0, None, lo_open=True), "largest D_com drift over the steady part"
-    ),
-    "overlap_limit": Key(
-        0.25,
-        _number(0.0, 0.5, lo_open=True),
-        "blow-up: overlap as a fraction of the smaller diameter",
+    "steady_tol": Key("float", 0.02, **POSITIVE, doc="largest D_com drift over the steady part"),
+    "overlap_limit": _number(
+        0.25, 0.0, 0.5, "blow-up: overlap as a fraction of the smaller diameter", lo_open=True
     ),
 }
+
+RATIOS = "a non-empty list of distinct numbers in [0.2, 5]"
 
 SWEEP_KEYS: dict[str, Key] = {
-    "size_ratios": Key(None, _ratios, "list of s"),
-    "density_ratios": Key(None, _ratios, "list of r"),
-    "workers": Key(None, _number(1, 1024, integer=True), "LocalCluster worker processes"),
+    "size_ratios": Key("custom", REQUIRED, validate=_ratios, allowed_text=RATIOS, doc="list of s"),
+    "density_ratios": Key(
+        "custom", REQUIRED, validate=_ratios, allowed_text=RATIOS, doc="list of r"
+    ),
+    "workers": Key(
+        "int",
+        None,
+        lo=1,
+        hi=1024,
+        doc="LocalCluster worker processes",
+        default_text="cores / threads",
+    ),
 }
 
-
-def _check_table(table: Any, keys: dict[str, Key], prefix: str, skip=()) -> dict[str, Any]:
-    if not isinstance(table, dict):
-        raise CaseError(prefix, table, "must be a table")
-    out: dict[str, Any] = {}
-    for k in table:
-        if k not in keys or k in skip:
-            raise unknown_key_error(f"{prefix}.{k}", [n for n in keys if n not in skip])
-    for k, spec in keys.items():
-        if k in skip:
-            continue
-        if k in table:
-            out[k] = spec.check(f"{prefix}.{k}", table[k])
-        else:
-            out[k] = spec.default
-    return out
+# a sweep sets these per point: its [dpm] table must not
+PER_POINT = ("size_ratio", "density_ratio")
 
 
 def _check_top(doc: Any, kind: str, tables: tuple[str, ...]) -> str:
@@ -220,7 +201,7 @@ def _check_mixture(d: dict[str, Any], prefix: str) -> None:
 def validate_dpm(doc: Any) -> tuple[str, dict[str, Any]]:
     """``(name, resolved [dpm] table)`` of a ``kind = "dpm"`` document, or ``CaseError``."""
     name = _check_top(doc, "dpm", ("dpm",))
-    d = _check_table(doc.get("dpm", {}), DPM_KEYS, "dpm")
+    d = check_table("dpm", doc.get("dpm", {}), DPM_KEYS)
     return name, _resolve_dpm(d, "dpm")
 
 
@@ -231,11 +212,9 @@ def validate_sweep(doc: Any) -> tuple[str, dict[str, Any], dict[str, Any]]:
         raise CaseError(
             "sweep", None, "a [sweep] table with size_ratios and density_ratios is required"
         )
-    sw = _check_table(doc["sweep"], SWEEP_KEYS, "sweep")
-    for k in ("size_ratios", "density_ratios"):
-        if sw[k] is None:
-            raise CaseError(f"sweep.{k}", None, "is required: a list of numbers in [0.2, 5]")
-    d = _check_table(doc.get("dpm", {}), DPM_KEYS, "dpm", skip=("size_ratio", "density_ratio"))
+    sw = check_table("sweep", doc["sweep"], SWEEP_KEYS)
+    per_run = {k: v for k, v in DPM_KEYS.items() if k not in PER_POINT}
+    d = check_table("dpm", doc.get("dpm", {}), per_run)
     d["size_ratio"] = None
     d = _resolve_dpm(d, "dpm")
     for s in sw["size_ratios"]:
@@ -244,3 +223,17 @@ def validate_sweep(doc: Any) -> tuple[str, dict[str, Any], dict[str, Any]]:
     if sw["workers"] is None:
         sw["workers"] = max(1, (os.cpu_count() or 1) // d["threads"])
     return name, sw, d
+
+
+def resolve(kind: str, doc: Any) -> dict[str, Any]:
+    """The resolved particle tables of a ``kind = "dpm"`` or ``"sweep"`` document for
+    ``dgseg.case.Case``: ``{"dpm": ...}`` or ``{"sweep": ..., "dpm": ...}`` (the per-run table,
+    ``size_ratio = None``), plus ``"_input"``, a copy of the document."""
+    if kind == "dpm":
+        _, d = validate_dpm(doc)
+        out: dict[str, Any] = {"dpm": d}
+    else:
+        _, sw, d = validate_sweep(doc)
+        out = {"sweep": sw, "dpm": d}
+    out["_input"] = copy.deepcopy(doc)
+    return out

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import pathlib
 import platform
 import sys
@@ -13,7 +12,10 @@ from typing import Any
 import numba
 import numpy as np
 
+from .. import interrupt
 from ..errors import CaseError
+from ..io.progress import Progress
+from ..io.xdmf import ParticleSeriesWriter
 from . import diagnostics, output
 from .chute import Mixture, build_chute, make_base
 from .params import validate_dpm
@@ -66,29 +68,6 @@ def versions() -> dict[str, str]:
     }
 
 
-class Progress:
-    def __init__(self, quiet: bool, end: float, every: float = 2.0):
-        self.quiet = quiet
-        self.end = end
-        self.every = every
-        self.last = -math.inf
-
-    def __call__(self, sim, wall: float, extra: str = "", final: bool = False) -> None:
-        if self.quiet:
-            return
-        now = time.perf_counter()
-        if not final and now - self.last < self.every:
-            return
-        self.last = now
-        frac = sim.time / self.end if self.end else 1.0
-        eta = wall * (1.0 - frac) / frac if frac > 0 else math.inf
-        print(
-            f"  t = {sim.time:9.3f} / {self.end:g}  steps {sim.steps:>10d}  wall {wall:8.1f} s"
-            f"  ETA {eta:8.1f} s  {extra}",
-            flush=True,
-        )
-
-
 def simulate(
     name: str, d: dict[str, Any], paths: dict[str, pathlib.Path], *, quiet: bool = True, base=None
 ) -> dict:
@@ -133,7 +112,7 @@ def simulate(
     nsave = max(1, int(round(d["save_every"] / dt)))
     nsnap = max(1, int(round(d["snapshot_every"] / dt)))
     attrs = {"name": name, "kind": "dpm", "case": json.dumps(output.jsonable(d))}
-    writer = output.H5Writer(paths["h5"], paths["xdmf"], attrs)
+    writer = ParticleSeriesWriter(paths["h5"], paths["xdmf"], output.SERIES, attrs)
     rows: list[dict[str, float]] = []
     mean_mass = float(sim.mass.mean())
 
@@ -160,7 +139,7 @@ def simulate(
         k = sim.input_order()  # the same particle on the same row in every snapshot
         writer.snapshot(sim.time, sim.x[k], sim.rad[k], sim.sp[k], sim.v[k])
 
-    progress = Progress(quiet, d["end"])
+    progress = None if quiet else Progress(d["end"], start=sim.time)
     interrupted: KeyboardInterrupt | None = None  # Ctrl-C, or the CLI's SIGTERM subclass
     blowup: BlowUp | None = None
     wall0 = time.perf_counter()
@@ -175,17 +154,22 @@ def simulate(
                 record()
             if sim.steps % nsnap == 0 or sim.steps == nend:
                 snapshot()
-            progress(
-                sim,
-                time.perf_counter() - wall0,
-                f"D_com {rows[-1]['D_com']:+.4f}  KE {rows[-1]['kinetic_energy']:.3g}",
-            )
+            if progress is not None:
+                progress.update(
+                    sim.time,
+                    sim.steps,
+                    time.perf_counter() - wall0,
+                    f"  D_com {rows[-1]['D_com']:+.4f}  KE {rows[-1]['kinetic_energy']:.3g}",
+                )
+            interrupt.check()  # a stop swallowed inside the slice is raised again here
     except KeyboardInterrupt as e:
         interrupted = e
     except BlowUp as e:
         blowup = e
     wall = time.perf_counter() - wall0
-    progress(sim, wall, "done" if interrupted is None and blowup is None else "stopped", final=True)
+    if progress is not None:
+        done = interrupted is None and blowup is None
+        progress.update(sim.time, sim.steps, wall, "  done" if done else "  stopped", force=True)
     result = summarise(name, d, sim, rows, mix, nb, wall, setup, sim.steps - steps0)
     result["interrupted"] = interrupted is not None
     result["blowup"] = None if blowup is None else str(blowup)

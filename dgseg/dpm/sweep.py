@@ -18,11 +18,15 @@ from typing import Any
 
 import numpy as np
 
+from .. import interrupt
 from ..errors import CaseError
+from ..io.xdmf import atomic_write_bytes
 from . import output, plots
 from .params import validate_sweep
 from .run import output_paths, simulate
 from .system import BlowUp
+
+WAIT_POLL = 0.2  # seconds between looks at the sweep's futures
 
 
 def _fmt(x, spec: str) -> str:
@@ -178,7 +182,15 @@ def run_sweep_case(
                 dd = {**d, "size_ratio": s, "density_ratio": r}
                 fut = client.submit(run_point, point_name(s, r), dd, pure=False)
                 futures[fut] = (s, r)
-            for fut in as_completed(list(futures)):
+            pending = as_completed(list(futures))
+            while not pending.is_empty():
+                # poll rather than block in dask, so that a stop swallowed there (or in a
+                # callback) is raised again here within WAIT_POLL seconds
+                interrupt.check()
+                if not pending.has_ready():
+                    time.sleep(WAIT_POLL)
+                    continue
+                fut = pending.next()
                 s, r = futures[fut]
                 try:
                     out = fut.result()
@@ -187,8 +199,9 @@ def run_sweep_case(
                     if not quiet:
                         print(f"  s = {s:g}, r = {r:g} FAILED: {failed[(s, r)]}", flush=True)
                     continue
-                for ext, data in out["files"].items():
-                    (pdir / f"{point_name(s, r)}.{ext}").write_bytes(data)
+                with interrupt.deferred():  # a point's files are stored whole or not at all
+                    for ext, data in out["files"].items():
+                        atomic_write_bytes(pdir / f"{point_name(s, r)}.{ext}", data)
                 res = out["result"]
                 done[(s, r)] = res
                 write_summary(name, sw, d, done, summary_path, png_path, complete=False)

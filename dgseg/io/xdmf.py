@@ -20,6 +20,12 @@ file is never modified in place.  The copy costs O(file size) per step; past
 ``COPY_LIMIT_BYTES`` (512 MiB) steps are appended in place instead (then a crash during a write
 can still damage the file; the run prints a note when it switches).  SIGINT and SIGTERM are
 held back while a step is written and delivered right after.
+
+Particles (:class:`ParticleSeriesWriter`) move, so each snapshot has its own point set: a
+Polyvertex grid per snapshot on ``/snapshots/NNNNN/position`` with point fields beside it and the
+shared ``/snapshots/connectivity``; root 1-D datasets hold a time series measured more often than
+snapshots are taken (they are buffered and stored with the next snapshot and at ``close``).  The
+same copy-and-rename and signal holding apply.
 """
 
 from __future__ import annotations
@@ -52,7 +58,47 @@ def atomic_write_text(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-class XdmfSeriesWriter:
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write a binary file through a temporary file and ``os.replace``."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class _AtomicH5:
+    """An HDF5 file changed only through a renamed copy (module docstring); ``h5_path`` is set
+    by the subclass."""
+
+    h5_path: Path
+
+    def _update(self, change) -> None:
+        """Apply ``change(path)`` to a copy of the HDF5 file and rename it into place."""
+        if self.h5_path.stat().st_size > COPY_LIMIT_BYTES:
+            if not getattr(self, "_noted", False):
+                print(
+                    f"dgseg: {self.h5_path.name} is over {COPY_LIMIT_BYTES >> 20} MiB: appending "
+                    "steps in place from now on",
+                    file=sys.stderr,
+                )
+                self._noted = True
+            change(self.h5_path)
+            return
+        tmp = self.h5_path.with_name(self.h5_path.name + ".tmp")
+        try:
+            shutil.copyfile(self.h5_path, tmp)
+            change(tmp)
+            with open(tmp, "rb+") as f:
+                os.fsync(f.fileno())
+            os.replace(tmp, self.h5_path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+
+
+class XdmfSeriesWriter(_AtomicH5):
     """Append-only writer of a time series of point fields on a fixed mesh (module docstring)."""
 
     def __init__(
@@ -106,29 +152,6 @@ class XdmfSeriesWriter:
             self.steps.append((float(t), sorted(fields)))
             self._write_xdmf()
 
-    def _update(self, change) -> None:
-        """Apply ``change(path)`` to a copy of the HDF5 file and rename it into place."""
-        if self.h5_path.stat().st_size > COPY_LIMIT_BYTES:
-            if not getattr(self, "_noted", False):
-                print(
-                    f"dgseg: {self.h5_path.name} is over {COPY_LIMIT_BYTES >> 20} MiB: appending "
-                    "steps in place from now on",
-                    file=sys.stderr,
-                )
-                self._noted = True
-            change(self.h5_path)
-            return
-        tmp = self.h5_path.with_name(self.h5_path.name + ".tmp")
-        try:
-            shutil.copyfile(self.h5_path, tmp)
-            change(tmp)
-            with open(tmp, "rb+") as f:
-                os.fsync(f.fileno())
-            os.replace(tmp, self.h5_path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-
     def truncate(self, nsteps: int) -> None:
         """Forget steps after the first ``nsteps`` (used by restart)."""
 
@@ -181,6 +204,132 @@ class XdmfSeriesWriter:
             lines.append("      </Grid>")
         lines += ["    </Grid>", "  </Domain>", "</Xdmf>", ""]
         atomic_write_text(self.xdmf_path, "\n".join(lines))
+
+
+class ParticleSeriesWriter(_AtomicH5):
+    """Particle snapshots and a measured time series in ``NAME.h5`` + ``NAME.xdmf`` (module
+    docstring): root datasets ``series`` (1-D, one entry per :meth:`append` row) and
+    ``/snapshots/NNNNN/{position, radius, species, velocity}`` with ``time`` attributes."""
+
+    def __init__(
+        self, h5_path: Path, xdmf_path: Path, series: tuple[str, ...], attrs: dict | None = None
+    ) -> None:
+        self.h5_path = Path(h5_path)
+        self.xdmf_path = Path(xdmf_path)
+        self.series = tuple(series)
+        self.rows: list[dict[str, float]] = []  # measured, not yet in the file
+        self.nrows = 0  # rows in the file
+        self.snap_times: list[float] = []
+        self.npoints = 0
+        self.closed = False
+        with deferred(), h5py.File(self.h5_path, "w") as f:
+            for key, value in (attrs or {}).items():
+                f.attrs[key] = value
+            for name in self.series:
+                f.create_dataset(name, shape=(0,), maxshape=(None,), dtype="f8", chunks=(1024,))
+            f.create_group("snapshots")
+        self._write_xdmf()
+
+    def append(self, row: dict[str, float]) -> None:
+        """One measurement (a value for every name in ``series``), stored with the next write."""
+        self.rows.append({name: float(row[name]) for name in self.series})
+
+    def _store_rows(self, f: h5py.File) -> None:
+        n = self.nrows + len(self.rows)
+        for name in self.series:
+            ds = f[name]
+            ds.resize((n,))
+            ds[self.nrows : n] = [row[name] for row in self.rows]
+
+    def snapshot(self, t: float, x: Array, radius: Array, species: Array, velocity: Array) -> None:
+        """Append a snapshot at time ``t`` (and the rows measured so far)."""
+        k = len(self.snap_times)
+        n = x.shape[0]
+
+        def change(path: Path) -> None:
+            with h5py.File(path, "a") as f:
+                self._store_rows(f)
+                snap = f["snapshots"]
+                if "connectivity" not in snap:
+                    snap["connectivity"] = np.arange(n, dtype=np.int64)[:, None]
+                g = snap.create_group(f"{k:05d}")
+                g.attrs["time"] = t
+                g["position"] = x
+                g["radius"] = radius
+                g["species"] = species.astype(np.int32)
+                g["velocity"] = velocity
+
+        with deferred():
+            self._update(change)
+            self.nrows += len(self.rows)
+            self.rows.clear()
+            self.npoints = self.npoints or n
+            self.snap_times.append(float(t))
+            self._write_xdmf()
+
+    def close(self, attrs: dict | None = None) -> None:
+        """Store the remaining rows and the root ``attrs``; later calls do nothing."""
+        if self.closed:
+            return
+
+        def change(path: Path) -> None:
+            with h5py.File(path, "a") as f:
+                self._store_rows(f)
+                for key, value in (attrs or {}).items():
+                    f.attrs[key] = value
+
+        with deferred():
+            self._update(change)
+            self.nrows += len(self.rows)
+            self.rows.clear()
+            self.closed = True
+
+    def _write_xdmf(self) -> None:
+        h5 = escape(self.h5_path.name)
+        n = self.npoints
+
+        def item(path: str, dims: str, ntype: str = "Float", prec: int = 8) -> str:
+            return (
+                f'<DataItem Dimensions="{dims}" NumberType="{ntype}" Precision="{prec}" '
+                f'Format="HDF">{h5}:{path}</DataItem>'
+            )
+
+        grids = []
+        for k, t in enumerate(self.snap_times):
+            p = f"/snapshots/{k:05d}"
+            grids.append(
+                f'      <Grid Name="step_{k:05d}" GridType="Uniform">\n'
+                f'        <Time Value="{t!r}"/>\n'
+                f'        <Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
+                f'NodesPerElement="1">\n'
+                f"          {item('/snapshots/connectivity', f'{n} 1', 'Int')}\n"
+                f"        </Topology>\n"
+                f'        <Geometry GeometryType="XYZ">\n'
+                f"          {item(p + '/position', f'{n} 3')}\n"
+                f"        </Geometry>\n"
+                f'        <Attribute Name="radius" AttributeType="Scalar" Center="Node">\n'
+                f"          {item(p + '/radius', str(n))}\n"
+                f"        </Attribute>\n"
+                f'        <Attribute Name="species" AttributeType="Scalar" Center="Node">\n'
+                f"          {item(p + '/species', str(n), 'Int', 4)}\n"
+                f"        </Attribute>\n"
+                f'        <Attribute Name="velocity" AttributeType="Vector" Center="Node">\n'
+                f"          {item(p + '/velocity', f'{n} 3')}\n"
+                f"        </Attribute>\n"
+                f'        <Attribute Name="position" AttributeType="Vector" Center="Node">\n'
+                f"          {item(p + '/position', f'{n} 3')}\n"
+                f"        </Attribute>\n"
+                f"      </Grid>\n"
+            )
+        text = (
+            '<?xml version="1.0"?>\n'
+            '<Xdmf Version="3.0" xmlns:xi="http://www.w3.org/2001/XInclude">\n'
+            "  <Domain>\n"
+            '    <Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
+            + "".join(grids)
+            + "    </Grid>\n  </Domain>\n</Xdmf>\n"
+        )
+        atomic_write_text(self.xdmf_path, text)
 
 
 def read_series(xdmf_path: str | os.PathLike) -> tuple[Array, Array, list[float], list[dict]]:
