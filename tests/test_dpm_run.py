@@ -373,3 +373,63 @@ def test_case_module_loads_no_particle_kernels():
         "assert dgseg.dpm.run_sweep_case.__module__ == 'dgseg.dpm.sweep'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_swallowed_stop_is_raised_at_the_next_slice(tmp_path, monkeypatch):
+    """A SIGINT whose KeyboardInterrupt was lost inside a slice of steps (only the record of
+    ``dgseg.interrupt`` is left) ends the run at the slice boundary, outputs finished."""
+    import signal
+
+    from dgseg import interrupt
+    from dgseg.dpm.system import Simulation
+
+    monkeypatch.setattr(interrupt, "_pending", [])
+    calls = {"n": 0}
+    orig = Simulation.advance
+
+    def advance(self, n):
+        orig(self, n)
+        if self.g[0] != 0.0:  # the inclined chute, not the base settling
+            calls["n"] += 1
+            if calls["n"] == 2:
+                interrupt._pending.append(signal.SIGINT)  # arrived, its raise swallowed
+
+    monkeypatch.setattr(Simulation, "advance", advance)
+    with pytest.raises(KeyboardInterrupt) as err:
+        run_dpm_case(doc("lost"), tmp_path, quiet=True)
+    assert type(err.value) is KeyboardInterrupt  # Ctrl-C, not SIGTERM
+    assert calls["n"] == 2  # no slice ran after the one the signal came in
+    res = json.loads((tmp_path / "lost.json").read_text())
+    assert res["status"] == "interrupted" and 0 < res["time_reached"] < 0.5
+    with h5py.File(tmp_path / "lost.h5") as f:
+        assert f["time"].shape[0] == 3  # t = 0 and the two measured slices
+        assert f.attrs["result"]
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "lost.xdmf") as reader:
+        reader.read_points_cells()
+        assert reader.num_steps == 1  # the snapshot at t = 0
+
+
+def test_particle_writer_never_leaves_a_half_written_file(tmp_path):
+    """A snapshot whose write fails half way (here: a bad array) leaves the previous complete
+    file and index: the copy it was written to is dropped, nothing is changed in place."""
+    from dgseg.io.xdmf import ParticleSeriesWriter
+
+    series = ("time", "D_com")
+    w = ParticleSeriesWriter(tmp_path / "p.h5", tmp_path / "p.xdmf", series, {"name": "p"})
+    x = np.random.default_rng(1).random((5, 3))
+    w.append({"time": 0.0, "D_com": 0.1})
+    w.snapshot(0.0, x, np.full(5, 0.5), np.array([0, 1, 2, 1, 2]), np.zeros((5, 3)))
+    w.append({"time": 1.0, "D_com": 0.2})
+    with pytest.raises(AttributeError):
+        w.snapshot(1.0, x, np.full(5, 0.5), None, np.zeros((5, 3)))  # species.astype fails
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.h5", "p.xdmf"]
+    with h5py.File(tmp_path / "p.h5") as f:
+        assert list(f["snapshots"]) == ["00000", "connectivity"]
+        assert f["time"][()].tolist() == [0.0] and f.attrs["name"] == "p"
+        assert np.array_equal(f["snapshots/00000/position"][()], x)
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "p.xdmf") as reader:
+        reader.read_points_cells()
+        assert reader.num_steps == 1
+    w.close({"result": "{}"})  # the measured rows are kept for the end
+    with h5py.File(tmp_path / "p.h5") as f:
+        assert f["time"][()].tolist() == [0.0, 1.0] and f["D_com"][()].tolist() == [0.1, 0.2]

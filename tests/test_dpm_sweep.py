@@ -103,3 +103,44 @@ def test_sweep_on_an_existing_scheduler(tmp_path, monkeypatch):
         res = run_sweep_case(doc, tmp_path, quiet=True, scheduler=cluster.scheduler_address)
     assert res["complete"] and sorted(res["points"]) == ["s0.9-r1", "s1.2-r1"]
     assert (tmp_path / "remote.png").exists()
+
+
+@pytest.mark.slow
+def test_sweep_wait_loop_raises_a_swallowed_stop(tmp_path, monkeypatch):
+    """A SIGINT whose KeyboardInterrupt was lost (only ``dgseg.interrupt``'s record is left)
+    while the sweep waits for a point that never finishes by itself: the wait loop raises it,
+    and the summary says "interrupted"."""
+    import signal
+    import threading
+
+    from dask.distributed import LocalCluster
+
+    from dgseg import interrupt
+    from dgseg.dpm import sweep
+
+    monkeypatch.setattr(interrupt, "_pending", [])
+    release = threading.Event()
+
+    def stuck(name, d, paths, **kw):
+        interrupt._pending.append(signal.SIGINT)  # the signal came, its raise was swallowed
+        release.wait(120)
+        raise RuntimeError("released")
+
+    doc = {
+        "name": "stuck",
+        "kind": "sweep",
+        "sweep": {"size_ratios": [1.2], "density_ratios": [1.0]},
+        "dpm": {"box": [6.0, 4.0, 3.0], "end": 0.5, "save_every": 0.1, "snapshot_every": 0.5},
+    }
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0"
+    ) as cluster:
+        monkeypatch.setattr(sweep, "simulate", stuck)  # in-process workers see the patch
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                run_sweep_case(doc, tmp_path, quiet=True, scheduler=cluster.scheduler_address)
+        finally:
+            release.set()
+    summary = json.loads((tmp_path / "stuck.json").read_text())
+    assert summary["status"] == "interrupted" and summary["interrupted"] is True
+    assert summary["points"] == {}
