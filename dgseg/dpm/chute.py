@@ -14,6 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .. import interrupt
 from .mixture import RHO_M, Mixture
 from .system import Contact, Simulation
 
@@ -149,6 +150,7 @@ def make_base(
     block = int(round(0.5 / sim.dt))
     for _ in range(80):  # at most 40 time units; settled when the mean KE is tiny
         sim.advance(block)
+        interrupt.check()  # a stop swallowed during the settling is raised again here
         if sim.kinetic_energy() / n < 1e-7 and sim.time > 4.0:
             break
     z = sim.x[:, 2]
