@@ -174,3 +174,40 @@ def test_progress_lines_name_time_steps_wall_and_time_left():
     last = out.getvalue().strip().splitlines()[-1]
     for word in ("t = 0.2 / 0.2 (100%)", "steps", "wall", "left <="):
         assert word in last, last
+
+
+@pytest.mark.skipif(shutil.which("pvpython") is None, reason="ParaView (pvpython) not installed")
+@pytest.mark.skipif(PARAVIEW_CHECK is None, reason="shared/tools/paraview_check.py not found")
+def test_paraview_reads_particle_snapshots(tmp_path):
+    """The particle series (one Polyvertex point set per snapshot, ``dgseg.io.xdmf``) opens in
+    ParaView with its radius field at every snapshot."""
+    from dgseg.dpm import run_dpm_case
+
+    doc = {
+        "name": "p",
+        "kind": "dpm",
+        "dpm": {
+            "size_ratio": 1.4,
+            "box": [6.0, 4.0, 3.0],
+            "end": 0.5,
+            "save_every": 0.05,
+            "snapshot_every": 0.25,
+        },
+    }
+    res = run_dpm_case(doc, tmp_path, quiet=True)
+    proc = subprocess.run(
+        [
+            "pvpython",
+            "--force-offscreen-rendering",
+            str(PARAVIEW_CHECK),
+            str(tmp_path / "p.xdmf"),
+            "radius",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"QT_QPA_PLATFORM": "offscreen", "PATH": "/usr/bin:/bin"},
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    n = sum(res["n_particles"].values())
+    assert f"3 time steps, {n} points" in proc.stdout
