@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 import dgseg
 from dgseg.case import TABLES
+from dgseg.dpm.params import DPM_KEYS, SWEEP_KEYS
 
 scalars = st.one_of(
     st.none(),
@@ -68,3 +69,44 @@ def test_arbitrary_text_is_refused_cleanly(text):
         dgseg.Case.from_dict(doc)
     except dgseg.CaseError as e:
         assert "\n" not in str(e)
+
+
+DPM_BASE = {
+    "name": "p",
+    "kind": "dpm",
+    "dpm": {"size_ratio": 1.4, "box": [6.0, 4.0, 3.0], "end": 1.0, "save_every": 0.1},
+}
+particle_keys = st.sampled_from(
+    ["name", "kind", "bogus", "dpm.bogus", "sweep.bogus"]
+    + [f"dpm.{k}" for k in DPM_KEYS]
+    + [f"sweep.{k}" for k in SWEEP_KEYS]
+)
+particle_values = st.one_of(
+    scalars,
+    st.sampled_from(["dpm", "sweep"]),
+    st.lists(st.floats(0.1, 6.0), min_size=1, max_size=4),
+    st.lists(st.integers(0, 600), min_size=3, max_size=3),
+)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(particle_keys, particle_values), min_size=1, max_size=4))
+def test_particle_cases_validate_or_name_a_key(changes):
+    """``kind = "dpm"`` / ``"sweep"`` documents go through the same engine: a valid case has
+    every [dpm] key resolved, anything else is one CaseError line."""
+    import copy
+
+    doc = copy.deepcopy(DPM_BASE)
+    for k, v in changes:
+        apply(doc, k, v)
+    try:
+        case = dgseg.Case.from_dict(doc)
+    except dgseg.CaseError as e:
+        msg = str(e)
+        assert "\n" not in msg and " = " in msg
+        return
+    assert case.kind in ("dpm", "sweep")
+    assert set(case.data["dpm"]) >= set(DPM_KEYS) - {"size_ratio", "density_ratio"}
+    assert case.data["dpm"]["dt"] <= case.data["dpm"]["tc"] / 10
+    if case.kind == "sweep":
+        assert case.sweep.size_ratios == sorted(set(case.sweep.size_ratios))
