@@ -35,20 +35,20 @@ def doc(name="t", **dpm):
 
 BAD = [
     ({"size_ratoi": 1.2}, "dpm.size_ratoi", "did you mean 'size_ratio'"),
-    ({"size_ratio": 0.1}, "dpm.size_ratio", r"\[0.2, 5\]"),
+    ({"size_ratio": 0.1}, "dpm.size_ratio", "0.2 <= value <= 5"),
     ({"size_ratio": "big"}, "dpm.size_ratio", "number"),
-    ({"density_ratio": -1.0}, "dpm.density_ratio", r"\[0.05, 20\]"),
-    ({"phi": 1.0}, "dpm.phi", r"\(0, 1\)"),
+    ({"density_ratio": -1.0}, "dpm.density_ratio", "0.05 <= value <= 20"),
+    ({"phi": 1.0}, "dpm.phi", "0 < value < 1"),
     ({"box": [20.0, 10.0]}, "dpm.box", "length, width, height"),
     ({"box": [2.0, 10.0, 10.0]}, "dpm.box", "length must be"),
     ({"phi": 0.001, "box": [4.0, 4.0, 1.0]}, "dpm.box", "each species needs at least one"),
     ({"box": [400.0, 400.0, 100.0]}, "dpm.box", "at most"),
-    ({"angle": 75.0}, "dpm.angle", r"\[0, 60\]"),
-    ({"restitution": 0.0}, "dpm.restitution", r"\(0, 1\]"),
+    ({"angle": 75.0}, "dpm.angle", "0 <= value <= 60"),
+    ({"restitution": 0.0}, "dpm.restitution", "0 < value <= 1"),
     ({"tc": 0.005, "dt": 0.001}, "dpm.dt", "at most tc/10"),
     ({"end": 1.0, "save_every": 2.0}, "dpm.save_every", "at most end"),
     ({"seed": 1.5}, "dpm.seed", "integer"),
-    ({"threads": 0}, "dpm.threads", r"\[1, 256\]"),
+    ({"threads": 0}, "dpm.threads", "1 <= value <= 256"),
     ({"snapshot_every": 1e-6}, "dpm.snapshot_every", "snapshots"),
     ({"steady_window": 0.01}, "dpm.steady_window", "4 measurements"),
 ]
@@ -354,3 +354,82 @@ def test_team_fraction_reports_the_team_steps(tmp_path):
     team_steps = res["team_fraction"] * res["steps"]
     assert team_steps == pytest.approx(round(team_steps), abs=1e-6)
     assert 500 <= round(team_steps) <= res["steps"]
+
+
+def test_case_module_loads_no_particle_kernels():
+    """``dgseg.case`` validates particle cases through ``dgseg.dpm.params`` alone: the package
+    ``dgseg.dpm`` loads its run, kernels and writers only when they are asked for."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, dgseg.case, dgseg.dpm\n"
+        "assert 'dgseg.dpm.params' in sys.modules\n"
+        "heavy = [m for m in ('dgseg.dpm.run', 'dgseg.dpm.stepping', 'dgseg.dpm.sweep') "
+        "if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "assert dgseg.dpm.run_dpm_case.__module__ == 'dgseg.dpm.run'\n"
+        "assert dgseg.dpm.BlowUp.__module__ == 'dgseg.dpm.system'\n"
+        "assert dgseg.dpm.run_sweep_case.__module__ == 'dgseg.dpm.sweep'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_swallowed_stop_is_raised_at_the_next_slice(tmp_path, monkeypatch):
+    """A SIGINT whose KeyboardInterrupt was lost inside a slice of steps (only the record of
+    ``dgseg.interrupt`` is left) ends the run at the slice boundary, outputs finished."""
+    import signal
+
+    from dgseg import interrupt
+    from dgseg.dpm.system import Simulation
+
+    monkeypatch.setattr(interrupt, "_pending", [])
+    calls = {"n": 0}
+    orig = Simulation.advance
+
+    def advance(self, n):
+        orig(self, n)
+        if self.g[0] != 0.0:  # the inclined chute, not the base settling
+            calls["n"] += 1
+            if calls["n"] == 2:
+                interrupt._pending.append(signal.SIGINT)  # arrived, its raise swallowed
+
+    monkeypatch.setattr(Simulation, "advance", advance)
+    with pytest.raises(KeyboardInterrupt) as err:
+        run_dpm_case(doc("lost"), tmp_path, quiet=True)
+    assert type(err.value) is KeyboardInterrupt  # Ctrl-C, not SIGTERM
+    assert calls["n"] == 2  # no slice ran after the one the signal came in
+    res = json.loads((tmp_path / "lost.json").read_text())
+    assert res["status"] == "interrupted" and 0 < res["time_reached"] < 0.5
+    with h5py.File(tmp_path / "lost.h5") as f:
+        assert f["time"].shape[0] == 3  # t = 0 and the two measured slices
+        assert f.attrs["result"]
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "lost.xdmf") as reader:
+        reader.read_points_cells()
+        assert reader.num_steps == 1  # the snapshot at t = 0
+
+
+def test_particle_writer_never_leaves_a_half_written_file(tmp_path):
+    """A snapshot whose write fails half way (here: a bad array) leaves the previous complete
+    file and index: the copy it was written to is dropped, nothing is changed in place."""
+    from dgseg.io.xdmf import ParticleSeriesWriter
+
+    series = ("time", "D_com")
+    w = ParticleSeriesWriter(tmp_path / "p.h5", tmp_path / "p.xdmf", series, {"name": "p"})
+    x = np.random.default_rng(1).random((5, 3))
+    w.append({"time": 0.0, "D_com": 0.1})
+    w.snapshot(0.0, x, np.full(5, 0.5), np.array([0, 1, 2, 1, 2]), np.zeros((5, 3)))
+    w.append({"time": 1.0, "D_com": 0.2})
+    with pytest.raises(AttributeError):
+        w.snapshot(1.0, x, np.full(5, 0.5), None, np.zeros((5, 3)))  # species.astype fails
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.h5", "p.xdmf"]
+    with h5py.File(tmp_path / "p.h5") as f:
+        assert list(f["snapshots"]) == ["00000", "connectivity"]
+        assert f["time"][()].tolist() == [0.0] and f.attrs["name"] == "p"
+        assert np.array_equal(f["snapshots/00000/position"][()], x)
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "p.xdmf") as reader:
+        reader.read_points_cells()
+        assert reader.num_steps == 1
+    w.close({"result": "{}"})  # the measured rows are kept for the end
+    with h5py.File(tmp_path / "p.h5") as f:
+        assert f["time"][()].tolist() == [0.0, 1.0] and f["D_com"][()].tolist() == [0.1, 0.2]
