@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import json
 import pathlib
-import platform
 import sys
 import time
 from typing import Any
 
-import numba
 import numpy as np
 
 from .. import interrupt
-from ..errors import CaseError
+from ..io.outputs import machine_info, prepare_outdir
 from ..io.progress import Progress
 from ..io.xdmf import ParticleSeriesWriter
 from . import diagnostics, output
@@ -27,16 +25,7 @@ KE_PER_MASS_LIMIT = 500.0
 MAX_STEPS_PER_CALL = 20_000
 
 
-def output_paths(outdir: pathlib.Path, name: str) -> dict[str, pathlib.Path]:
-    return {ext: outdir / f"{name}.{ext}" for ext in ("h5", "xdmf", "json", "png")}
-
-
-def refuse_overwrite(paths, force: bool) -> None:
-    if force:
-        return
-    for p in paths:
-        if p.exists():
-            raise CaseError("output", str(p), "exists already; use --force to overwrite it")
+FILES = ("h5", "xdmf", "json", "png")
 
 
 def run_dpm_case(
@@ -51,21 +40,8 @@ def run_dpm_case(
     """
     name, d = validate_dpm(doc)
     outdir = pathlib.Path(outdir)
-    paths = output_paths(outdir, name)
-    refuse_overwrite(paths.values(), force)
-    outdir.mkdir(parents=True, exist_ok=True)
+    paths = prepare_outdir(name, outdir, force, exts=FILES)
     return simulate(name, d, paths, quiet=quiet)
-
-
-def versions() -> dict[str, str]:
-    import h5py
-
-    return {
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "h5py": h5py.__version__,
-    }
 
 
 def simulate(
@@ -243,7 +219,6 @@ def summarise(name, d, sim, rows, mix, nbase, wall, setup, steps) -> dict[str, A
         "D_com_final": float(dc[-1]) if dc.size else float("nan"),
         "steady_means": avg,
         "max_overlap": float(max((row["max_overlap"] for row in rows), default=float("nan"))),
-        "versions": versions(),
-        "platform": platform.platform(),
+        "versions": machine_info(),
         "command": " ".join(sys.argv),
     }

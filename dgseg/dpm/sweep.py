@@ -20,10 +20,11 @@ import numpy as np
 
 from .. import interrupt
 from ..errors import CaseError
+from ..io.outputs import output_paths
 from ..io.xdmf import atomic_write_bytes
 from . import output, plots
 from .params import validate_sweep
-from .run import output_paths, simulate
+from .run import FILES, simulate
 from .system import BlowUp
 
 WAIT_POLL = 0.2  # seconds between looks at the sweep's futures
@@ -40,7 +41,7 @@ def point_name(s: float, r: float) -> str:
 def run_point(name: str, d: dict[str, Any]) -> dict[str, Any]:
     """Run one grid point in a scratch directory; return its JSON and the bytes of its files."""
     with tempfile.TemporaryDirectory(prefix="dgseg-sweep-") as tmp:
-        paths = output_paths(pathlib.Path(tmp), name)
+        paths = output_paths(name, pathlib.Path(tmp), FILES)
         try:
             result = simulate(name, d, paths, quiet=True)
         except BlowUp:

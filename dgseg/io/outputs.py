@@ -42,14 +42,19 @@ class Result:
         return evaluate(self.semi, self.U, x, z)
 
 
-def output_paths(name: str, outdir: Path) -> dict[str, Path]:
+FILES = ("xdmf", "h5", "json")  # every run's files; a DEM run adds its figure (png)
+
+
+def output_paths(name: str, outdir: Path, exts: tuple[str, ...] = FILES) -> dict[str, Path]:
     """The files a run named ``name`` writes in ``outdir``."""
-    return {k: outdir / f"{name}.{k}" for k in ("xdmf", "h5", "json")}
+    return {k: outdir / f"{name}.{k}" for k in exts}
 
 
-def prepare_outdir(name: str, outdir: Path, force: bool, restart: bool = False) -> dict[str, Path]:
+def prepare_outdir(
+    name: str, outdir: Path, force: bool, restart: bool = False, exts: tuple[str, ...] = FILES
+) -> dict[str, Path]:
     """Create the output directory; refuse to overwrite outputs unless ``force``."""
-    paths = output_paths(name, outdir)
+    paths = output_paths(name, outdir, exts)
     try:
         outdir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -77,15 +82,20 @@ def machine_info() -> dict[str, Any]:
                     break
     except OSError:
         pass
+    import h5py
+    import numba
     import scipy
     import skfem
 
     return {
         "cpu": cpu,
+        "platform": platform.platform(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": scipy.__version__,
         "scikit-fem": skfem.__version__ if hasattr(skfem, "__version__") else "?",
+        "numba": numba.__version__,
+        "h5py": h5py.__version__,
     }
 
 
