@@ -1,7 +1,7 @@
 """Physics of the segregation law: flux functions, velocity profiles and the psi <-> z maps.
 
 Pure functions over numpy arrays; nothing here knows about meshes or case files.  Symbols follow
-Tunuguntla, Bokhove & Thornton (2014) (TBT14) and ``shared/REFERENCE.md``:
+Tunuguntla, Bokhove & Thornton (2014) (TBT14):
 
 * ``k = s**a`` with ``s`` the size ratio and ``a`` the pressure-scaling exponent,
 * ``F(phi) = phi (1 - phi) / (phi + (1 - phi) k)``                         TBT14 (2.9)
@@ -16,7 +16,9 @@ The z-flux of the conservation law is ``-S F(phi)`` (species 1 sinks where ``S >
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,12 +27,118 @@ Array = NDArray[np.float64]
 
 
 # --------------------------------------------------------------------------------------------
-# Flux models
+# Flux laws
 # --------------------------------------------------------------------------------------------
 
 
+def mixture_k(size_ratio: float, a: float) -> float:
+    """``k = s**a`` of TBT14 (2.9), ``s`` the size ratio, ``a`` the pressure-scaling exponent.
+
+    The one place k is computed from a mixture; ``inf`` when the power overflows (the case check
+    then rejects it).
+    """
+    try:
+        return size_ratio**a
+    except OverflowError:
+        return math.inf
+
+
+_EXTREMA_GRID = 4097  # sampling grid of the general fallbacks (see FluxLaw)
+_DF_GRID = 65537
+
+
+class FluxLaw:
+    """A flux law ``F(phi)`` on [0, 1] with ``F(0) = F(1) = 0``: the base class of every law.
+
+    A new law is a frozen dataclass deriving from this class, whose fields are the parameters of
+    ``F`` in the order ``formula`` takes them, plus one entry in :data:`FLUX_LAWS`.  It defines
+
+    * ``formula(phi, *params)`` and ``derivative(phi, *params)``, static methods: ``F`` and
+      ``F'``, written once with plain arithmetic (``+ - * /``, no numpy calls, no branches) so
+      that the same function evaluates numpy arrays here and is compiled by numba into the DG
+      kernels (``dgseg.dg.kernels.flux_kernels``);
+
+    and may override, where it has a closed form,
+
+    * :attr:`extrema`, the interior extrema of F (the Godunov flux at the z-faces needs them).
+      The general fallback finds the sign changes of F' on a grid of 4097 points and bisects
+      each to rounding: right for any law whose extrema are more than 1/4096 apart;
+    * :attr:`max_abs_dF` (the wave speed): fallback ``max |F'|`` on 65537 points;
+    * ``concave = True`` with :meth:`critical_point`, the root of ``F'(phi) = c``: then the
+      Godunov flux of ``a phi + b F`` for ``a, b != 0`` has a closed form; otherwise
+      ``dgseg.dg.riemann.godunov_flux`` minimises/maximises by sampling and bracketing;
+    * ``exact_solutions = True``: the exact solutions of ``dgseg.exact`` apply (they are built
+      for TBT14 (2.9) and read its ``k``); ``dgseg.exact.exact_solution_for`` checks this.
+    """
+
+    concave: ClassVar[bool] = False
+    exact_solutions: ClassVar[bool] = False
+
+    @staticmethod
+    def formula(phi, *params):
+        """``F(phi)``; plain arithmetic, valid for a float and for a numpy array."""
+        raise NotImplementedError
+
+    @staticmethod
+    def derivative(phi, *params):
+        """``F'(phi)``; plain arithmetic, valid for a float and for a numpy array."""
+        raise NotImplementedError
+
+    @property
+    def params(self) -> tuple[float, ...]:
+        """The parameters passed to ``formula``: the dataclass fields, in order."""
+        return tuple(float(getattr(self, f.name)) for f in fields(self))
+
+    def F(self, phi: ArrayLike) -> Array:
+        """Flux ``F(phi)``."""
+        return self.formula(np.asarray(phi, dtype=float), *self.params)
+
+    def dF(self, phi: ArrayLike) -> Array:
+        """Derivative ``F'(phi)``."""
+        return self.derivative(np.asarray(phi, dtype=float), *self.params)
+
+    @property
+    def extrema(self) -> tuple[float, ...]:
+        """Interior extrema of F in (0, 1), increasing (general fallback: see the class)."""
+        return _sampled_extrema(self.dF)
+
+    @property
+    def max_abs_dF(self) -> float:
+        """``max |F'|`` on [0, 1] (general fallback: sampled on 65537 points)."""
+        return float(np.max(np.abs(self.dF(np.linspace(0.0, 1.0, _DF_GRID)))))
+
+    def critical_point(self, c: ArrayLike) -> Array:
+        """The root of ``F'(phi) = c`` in [0, 1]; only for ``concave`` laws."""
+        raise NotImplementedError(f"{type(self).__name__} is not declared concave")
+
+
+def _sampled_extrema(dF) -> tuple[float, ...]:
+    """Sign changes of ``dF`` on a uniform grid of (0, 1), each bisected to rounding."""
+    x = np.linspace(0.0, 1.0, _EXTREMA_GRID)
+    d = dF(x)
+    out = []
+    for i in range(1, x.size - 1):
+        if d[i] == 0.0:
+            if d[i - 1] * d[i + 1] < 0.0:
+                out.append(float(x[i]))
+            continue
+        if d[i] * d[i + 1] < 0.0:
+            lo, hi = float(x[i]), float(x[i + 1])
+            slo = d[i] > 0.0
+            while True:
+                mid = 0.5 * (lo + hi)
+                if mid in (lo, hi):
+                    break
+                if (float(dF(np.array(mid))) > 0.0) == slo:
+                    lo = mid
+                else:
+                    hi = mid
+            out.append(mid)
+    return tuple(out)
+
+
 @dataclass(frozen=True)
-class SegregationFlux:
+class SegregationFlux(FluxLaw):
     """The rational flux ``F(phi) = phi (1 - phi) / (phi + (1 - phi) k)`` of TBT14 (2.9).
 
     ``k = s**a``; ``k = 1`` is Gray & Thornton's ``phi (1 - phi)``.  ``F`` is strictly concave for
@@ -39,22 +147,30 @@ class SegregationFlux:
 
     k: float = 1.0
 
-    def F(self, phi: ArrayLike) -> Array:
-        """Flux, TBT14 (2.9)."""
-        phi = np.asarray(phi, dtype=float)
-        return phi * (1.0 - phi) / (phi + (1.0 - phi) * self.k)
+    concave: ClassVar[bool] = True
+    exact_solutions: ClassVar[bool] = True
 
-    def dF(self, phi: ArrayLike) -> Array:
-        """Derivative, TBT14 (3.2) (with the REFERENCE.md sign)."""
-        phi = np.asarray(phi, dtype=float)
-        d = phi + (1.0 - phi) * self.k
-        return (self.k * (1.0 - phi) ** 2 - phi**2) / d**2
+    @staticmethod
+    def formula(phi, k):
+        """Flux, TBT14 (2.9)."""
+        return phi * (1.0 - phi) / (phi + (1.0 - phi) * k)
+
+    @staticmethod
+    def derivative(phi, k):
+        """Derivative, TBT14 (3.2) (``docs/numerics.md`` gives the sign)."""
+        d = phi + (1.0 - phi) * k
+        return (k * (1.0 - phi) ** 2 - phi**2) / d**2
 
     @property
     def phi_max(self) -> float:
         """Location of the maximum of F: ``sqrt(k) / (1 + sqrt(k))``."""
         r = math.sqrt(self.k)
         return r / (1.0 + r)
+
+    @property
+    def extrema(self) -> tuple[float, ...]:
+        """F is concave: its one interior extremum is the maximum :attr:`phi_max`."""
+        return (self.phi_max,)
 
     @property
     def max_abs_dF(self) -> float:
@@ -86,32 +202,38 @@ class SegregationFlux:
 
 
 @dataclass(frozen=True)
-class BagnoldSegregationFlux:
+class BagnoldSegregationFlux(FluxLaw):
     """The Bagnold-shear-rate flux of TBT14 (3.12): ``F_B = phi (1 - phi) / (phi + (1-phi) k)**2``.
 
     The local mean grain size enters the shear rate, hence the squared denominator.  ``F_B`` is
     unimodal on [0, 1] with its maximum at ``phi = k / (1 + k)`` (the numerator of ``F_B'`` is
-    ``k - (1 + k) phi``), ``F_B'(0) = 1/k**2`` and ``F_B'(1) = -1``.
+    ``k - (1 + k) phi``), ``F_B'(0) = 1/k**2`` and ``F_B'(1) = -1``.  It is not concave for every
+    k, so oblique faces (never met on our meshes) take the sampled Godunov fallback.
     """
 
     k: float = 1.0
 
-    def F(self, phi: ArrayLike) -> Array:
+    @staticmethod
+    def formula(phi, k):
         """Flux of TBT14 (3.12) without the factor ``(s^a - r) M sqrt(1 - z)``."""
-        phi = np.asarray(phi, dtype=float)
-        d = phi + (1.0 - phi) * self.k
-        return phi * (1.0 - phi) / d**2
+        d = phi + (1.0 - phi) * k
+        return phi * (1.0 - phi) / (d * d)
 
-    def dF(self, phi: ArrayLike) -> Array:
+    @staticmethod
+    def derivative(phi, k):
         """``F_B' = (k - (1 + k) phi) / D**3``."""
-        phi = np.asarray(phi, dtype=float)
-        d = phi + (1.0 - phi) * self.k
-        return (self.k - (1.0 + self.k) * phi) / d**3
+        d = phi + (1.0 - phi) * k
+        return (k - (1.0 + k) * phi) / d**3
 
     @property
     def phi_max(self) -> float:
         """Location of the maximum of F_B: ``k / (1 + k)``."""
         return self.k / (1.0 + self.k)
+
+    @property
+    def extrema(self) -> tuple[float, ...]:
+        """The one interior extremum, the maximum :attr:`phi_max`."""
+        return (self.phi_max,)
 
     @property
     def max_abs_dF(self) -> float:
@@ -122,23 +244,33 @@ class BagnoldSegregationFlux:
         """
         return max(1.0 / self.k**2, 1.0)
 
-    def critical_point(self, c: ArrayLike) -> Array:
-        """Only ``c = 0`` is needed on axis-aligned faces: the maximum ``k / (1 + k)``."""
-        c = np.asarray(c, dtype=float)
-        if np.any(c != 0.0):
-            raise NotImplementedError("BagnoldSegregationFlux.critical_point: only c = 0")
-        return np.full(c.shape, self.phi_max)
+
+FluxModel = FluxLaw  # the name the rest of the code imports
 
 
-FluxModel = SegregationFlux | BagnoldSegregationFlux
+def _tbt14(k: float, shear_rate: str) -> FluxLaw:
+    """TBT14's law for the shear rate: (2.9) for a constant one, (3.12) for Bagnold's."""
+    return BagnoldSegregationFlux(k) if shear_rate == "bagnold" else SegregationFlux(k)
 
 
-def make_flux(flux: str, k: float, shear_rate: str = "constant") -> FluxModel:
-    """Flux model for the case keys ``mixture.flux`` and ``flow.shear_rate``."""
-    kk = 1.0 if flux == "gray-thornton" else k
-    if shear_rate == "bagnold":
-        return BagnoldSegregationFlux(kk)
-    return SegregationFlux(kk)
+#: The choices of the case key ``mixture.flux``: name -> ``law(k, shear_rate)``, with
+#: ``k = mixture_k(s, a)`` and ``shear_rate`` the key ``flow.shear_rate``.  A new law is a
+#: :class:`FluxLaw` subclass and one line here; the schema, the kernels, the Godunov flux and the
+#: exact-solution dispatch take it from there.
+FLUX_LAWS: dict[str, Callable[[float, str], FluxLaw]] = {
+    "tunuguntla": _tbt14,
+    "gray-thornton": lambda k, shear_rate: _tbt14(1.0, shear_rate),  # Gray & Thornton: k = 1
+}
+
+
+def make_flux(flux: str, k: float, shear_rate: str = "constant") -> FluxLaw:
+    """Flux law for the case keys ``mixture.flux`` (a :data:`FLUX_LAWS` name) and
+    ``flow.shear_rate``; ``k = mixture_k(s, a)`` (ignored by laws without k)."""
+    try:
+        law = FLUX_LAWS[flux]
+    except KeyError:
+        raise ValueError(f"flux must be one of {sorted(FLUX_LAWS)}, not {flux!r}") from None
+    return law(k, shear_rate)
 
 
 # --------------------------------------------------------------------------------------------
@@ -289,4 +421,4 @@ def make_velocity(velocity: str, alpha: float = 0.0) -> VelocityProfile:
 def bagnold_S(z: ArrayLike, s: float, r: float, a: float, M: float) -> Array:
     """z-dependent segregation number of TBT14 (3.12): ``(s**a - r) M sqrt(1 - z)``."""
     z = np.asarray(z, dtype=float)
-    return (s**a - r) * M * np.sqrt(np.maximum(1.0 - z, 0.0))
+    return (mixture_k(s, a) - r) * M * np.sqrt(np.maximum(1.0 - z, 0.0))

@@ -11,8 +11,15 @@ one pass over the coefficients per part, without temporaries of the size of the 
 
 The inverse mass matrix (one for all elements: one affine map) is folded into the projection
 and lifting tables once (``B = D Minv``, ``L = T Minv``), which saves a dense ``nb x nb``
-product per element and per call.  The flux is ``F = phi (1 - phi) / D**e`` with
-``D = phi + (1 - phi) k``: ``e = 1`` for TBT14 (2.9), ``e = 2`` for the Bagnold flux (3.12).
+product per element and per call.
+
+The four DG kernels are templates over the flux law: :func:`flux_kernels` compiles a copy of
+them for each law, with ``_F`` bound to the law's own ``formula`` (``dgseg.physics.FluxLaw``),
+inlined by numba, and the law's parameters, interior extrema and F there passed as tuples.  The
+copies are plain functions with their own globals and a name that carries the law and a digest
+of its formula, so numba caches each on disk (a new law, or an edited formula, compiles anew);
+passing the formula as a first-class function argument instead defeats the cache (every new
+process misses it: the dispatcher type is keyed by a per-process id).
 
 The loops over element rows (or blocks) are ``prange`` loops, and every kernel is compiled
 twice (:class:`_Kernel`): serial, the default, and parallel, used after :func:`set_threads`
@@ -28,7 +35,9 @@ semidiscretisation reads it when it is built, the limiters and the stage update 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
+import types
 
 import numba
 import numpy as np
@@ -104,16 +113,11 @@ class _Kernel:
     The serial copy gets its own name so that numba's on-disk cache keeps the two apart.
     """
 
-    def __init__(self, py_func):
-        import types
-
-        serial = types.FunctionType(
-            py_func.__code__, py_func.__globals__, py_func.__name__ + "_serial"
-        )
-        serial.__qualname__ = py_func.__qualname__ + "_serial"
-        serial.__doc__ = py_func.__doc__
+    def __init__(self, py_func, globals_: dict | None = None, suffix: str = ""):
+        serial = _copy(py_func, globals_, suffix + "_serial")
+        parallel = _copy(py_func, globals_, suffix) if (globals_ or suffix) else py_func
         self.serial = numba.njit(cache=True, fastmath=_FM)(serial)
-        self.parallel = numba.njit(cache=True, fastmath=_FM, parallel=True)(py_func)
+        self.parallel = numba.njit(cache=True, fastmath=_FM, parallel=True)(parallel)
         self.__doc__ = py_func.__doc__
         self.__name__ = py_func.__name__
         self.__wrapped__ = py_func
@@ -124,33 +128,84 @@ class _Kernel:
         return self.serial(*args)
 
 
+def _copy(py_func, globals_: dict | None, suffix: str):
+    """``py_func`` as a new function with other globals and ``suffix`` on its (cache) name."""
+    f = types.FunctionType(
+        py_func.__code__,
+        py_func.__globals__ if globals_ is None else globals_,
+        py_func.__name__ + suffix,
+        py_func.__defaults__,
+    )
+    f.__qualname__ = py_func.__qualname__ + suffix
+    f.__doc__ = py_func.__doc__
+    return f
+
+
 _pjit = _Kernel
 
 
-@numba.njit(cache=True, fastmath=_FM, inline="always")
-def _F(phi, k, e):
-    d = phi + (1.0 - phi) * k
-    if e == 2:
-        return phi * (1.0 - phi) / (d * d)
-    return phi * (1.0 - phi) / d
+# ---------------------------------------------------------------------------------------------
+# The flux law in the kernels: templates compiled once per law by flux_kernels()
+# ---------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True, fastmath=_FM, inline="always")
-def _godunov_z_sel(phiL, phiR, b, k, e, phie, ge):
+def _F(phi, params):
+    """``F(phi)`` of the flux law; each copy made by :func:`flux_kernels` binds its own."""
+    raise NotImplementedError("template: use flux_kernels(flux)")
+
+
+# _F of a copy: the law's formula called with the entries of the parameter tuple (numba's
+# inliner takes no ``*params``), one adapter per number of parameters.
+def _F0(phi, p):
+    return _formula(phi)
+
+
+def _F1(phi, p):
+    return _formula(phi, p[0])
+
+
+def _F2(phi, p):
+    return _formula(phi, p[0], p[1])
+
+
+def _F3(phi, p):
+    return _formula(phi, p[0], p[1], p[2])
+
+
+def _F4(phi, p):
+    return _formula(phi, p[0], p[1], p[2], p[3])
+
+
+_ADAPTERS = (_F0, _F1, _F2, _F3, _F4)
+
+
+def _formula(phi, *params):
+    raise NotImplementedError("template: use flux_kernels(flux)")
+
+
+def _godunov_z_sel(phiL, phiR, b, params, ext, Fext):
     """Godunov flux of ``g = b F`` at a z-face, written with selects (it vectorises).
 
-    ``phie`` is the maximum of F and ``ge = b F(phie)``; as ``riemann.godunov_flux`` with a = 0.
+    ``ext`` are the interior extrema of F and ``Fext`` its values there (tuples: the loop is
+    unrolled); as ``riemann.godunov_flux`` with a = 0.
     """
-    gL = b * _F(phiL, k, e)
-    gR = b * _F(phiR, k, e)
+    gL = b * _F(phiL, params)
+    gR = b * _F(phiR, params)
     lo = min(phiL, phiR)
     hi = max(phiL, phiR)
     gmin = min(gL, gR)
     gmax = max(gL, gR)
-    inside = (b != 0.0) & (lo <= phie) & (phie <= hi)
-    gmin = min(gmin, ge) if inside else gmin
-    gmax = max(gmax, ge) if inside else gmax
+    for m in range(len(ext)):
+        phie = ext[m]
+        ge = b * Fext[m]
+        inside = (b != 0.0) & (lo <= phie) & (phie <= hi)
+        gmin = min(gmin, ge) if inside else gmin
+        gmax = max(gmax, ge) if inside else gmax
     return gmin if phiL <= phiR else gmax
+
+
+# boundary kinds of the x-sides (``semidiscretisation.Side``), as the face kernel reads them
+INFLOW, OUTFLOW, WALL = 0, 1, 2
 
 
 BLOCK = 128  # elements per block of the blocked kernels (transposed, vectorised)
@@ -161,8 +216,7 @@ BLOCK = 128  # elements per block of the blocked kernels (transposed, vectorised
 # ---------------------------------------------------------------------------------------------
 
 
-@_pjit
-def volume_1d(U, out, Vq, Bq, cq, Thi, Tlo, k, e, top, bot):
+def volume_1d(U, out, Vq, Bq, cq, Thi, Tlo, params, top, bot):
     """Volume term of the column into ``out``, traces at the element ends into ``top``/``bot``.
 
     ``Bq = Dq Minv / h``, ``cq[j, q] = -S(z_q) w_q``; p = 0 passes no volume points.  Blocks of
@@ -187,7 +241,7 @@ def volume_1d(U, out, Vq, Bq, cq, Thi, Tlo, k, e, top, bot):
                 for i in range(n):
                     ph[i] += v * Ut[b, i]
             for i in range(n):
-                ph[i] = cq[j0 + i, q] * _F(ph[i], k, e)
+                ph[i] = cq[j0 + i, q] * _F(ph[i], params)
             for b in range(nb):
                 w = Bq[q, b]
                 for i in range(n):
@@ -203,8 +257,7 @@ def volume_1d(U, out, Vq, Bq, cq, Thi, Tlo, k, e, top, bot):
             bot[j0 + i] = s
 
 
-@_pjit
-def faces_1d(out, top, bot, Lhi, Llo, Sf, k, e, phie, ge1):
+def faces_1d(out, top, bot, Lhi, Llo, Sf, params, ext, Fext):
     """Godunov fluxes at the nz - 1 interior faces, lifted into ``out`` (walls carry none).
 
     ``L* = T* Minv / h``, ``Sf`` the segregation number at the interior faces.
@@ -215,10 +268,10 @@ def faces_1d(out, top, bot, Lhi, Llo, Sf, k, e, phie, ge1):
         Gn = 0.0
         if j > 0:  # face below element j
             bs = -Sf[j - 1]
-            Gs = _godunov_z_sel(top[j - 1], bot[j], bs, k, e, phie, bs * ge1)
+            Gs = _godunov_z_sel(top[j - 1], bot[j], bs, params, ext, Fext)
         if j < nz - 1:  # face above
             bn = -Sf[j]
-            Gn = _godunov_z_sel(top[j], bot[j + 1], bn, k, e, phie, bn * ge1)
+            Gn = _godunov_z_sel(top[j], bot[j + 1], bn, params, ext, Fext)
         for b in range(nb):
             out[j, b] += Gs * Llo[b] - Gn * Lhi[b]
 
@@ -228,8 +281,7 @@ def faces_1d(out, top, bot, Lhi, Llo, Sf, k, e, phie, ge1):
 # ---------------------------------------------------------------------------------------------
 
 
-@_pjit
-def volume_2d(U, out, Vq, BX, BZ, cx, cz, k, e, seg, TE, TW, TN, TS, tE, tW, tN, tS):
+def volume_2d(U, out, Vq, BX, BZ, cx, cz, params, seg, TE, TW, TN, TS, tE, tW, tN, tS):
     """Volume term into ``out`` and the traces at the four faces into ``tE, tW, tN, tS``.
 
     ``cx[j, q] = hz w_q u(z_q)``, ``cz[j, q] = -hx w_q S(z_q)``; ``B* = D* Minv / (hx hz)``;
@@ -258,7 +310,7 @@ def volume_2d(U, out, Vq, BX, BZ, cx, cz, k, e, seg, TE, TW, TN, TS, tE, tW, tN,
             c2 = cz[j, q]
             if seg:
                 for i in range(nx):
-                    gz[i] = c2 * _F(ph[i], k, e)
+                    gz[i] = c2 * _F(ph[i], params)
                 for b in range(nb):
                     bx = BX[q, b]
                     bz = BZ[q, b]
@@ -291,12 +343,34 @@ def volume_2d(U, out, Vq, BX, BZ, cx, cz, k, e, seg, TE, TW, TN, TS, tE, tW, tN,
                     tS[j, f, i] += ts * u
 
 
-@_pjit
-def faces_2d(out, tE, tW, tN, tS, ghost, uf, wfx, Sf, wfz, k, e, phie, ge1, seg, LE, LW, LN, LS):
+def faces_2d(
+    out,
+    tE,
+    tW,
+    tN,
+    tS,
+    west,
+    gW,
+    east,
+    gE,
+    uf,
+    wfx,
+    Sf,
+    wfz,
+    params,
+    ext,
+    Fext,
+    seg,
+    LE,
+    LW,
+    LN,
+    LS,
+):
     """Add the lifted face fluxes to ``out``; returns the inflow rate (x = 0 minus x = L).
 
-    x-faces: upwind flux of ``u phi`` (``ghost`` the inflow trace, free outflow at x = L);
-    z-faces: Godunov flux of ``-S F`` between rows, walls at z = 0, 1 carry none.  ``wfx``,
+    x-faces: upwind flux of ``u phi``; at x = 0 and x = L the side's kind (``west``, ``east``:
+    INFLOW with the exterior traces ``gW``/``gE``, OUTFLOW, WALL) gives the exterior trace or no
+    flux.  z-faces: Godunov flux of ``-S F`` between rows, walls at z = 0, 1 carry none.  ``wfx``,
     ``wfz`` are the face weights times the face lengths, ``L* = T* Minv / (hx hz)``.  Each row
     computes the fluxes of its own faces (a z-face twice, once per row: no write conflicts).
     """
@@ -313,25 +387,27 @@ def faces_2d(out, tE, tW, tN, tS, ghost, uf, wfx, Sf, wfz, k, e, phie, ge1, seg,
             a = uf[j, f]
             ap = max(a, 0.0) * wfx[f]
             am = min(a, 0.0) * wfx[f]
-            Fx[0] = ap * ghost[j, f] + am * tW[j, f, 0]
+            inner = tW[j, f, 0]
+            outer = gW[j, f] if west == INFLOW else inner
+            Fx[0] = 0.0 if west == WALL else ap * outer + am * inner
             for i in range(1, nx):
                 Fx[i] = ap * tE[j, f, i - 1] + am * tW[j, f, i]
-            Fx[nx] = ap * tE[j, f, nx - 1] + am * tE[j, f, nx - 1]
+            inner = tE[j, f, nx - 1]
+            outer = gE[j, f] if east == INFLOW else inner
+            Fx[nx] = 0.0 if east == WALL else ap * inner + am * outer
             row_in += Fx[0] - Fx[nx]
             if seg:
                 if j > 0:
                     bs = -Sf[j - 1]
-                    ges = bs * ge1
                     w = wfz[f]
                     for i in range(nx):
-                        G = _godunov_z_sel(tN[j - 1, f, i], tS[j, f, i], bs, k, e, phie, ges)
+                        G = _godunov_z_sel(tN[j - 1, f, i], tS[j, f, i], bs, params, ext, Fext)
                         Gs[i] = w * G
                 if j < nz - 1:
                     bn = -Sf[j]
-                    gen = bn * ge1
                     w = wfz[f]
                     for i in range(nx):
-                        G = _godunov_z_sel(tN[j, f, i], tS[j + 1, f, i], bn, k, e, phie, gen)
+                        G = _godunov_z_sel(tN[j, f, i], tS[j + 1, f, i], bn, params, ext, Fext)
                         Gn[i] = w * G
             for b in range(nb):
                 lw = LW[f, b]
@@ -345,6 +421,66 @@ def faces_2d(out, tE, tW, tN, tS, ghost, uf, wfx, Sf, wfz, k, e, phie, ge1, seg,
                 out[j, i, b] += acc[b, i]
         inflow += row_in
     return inflow
+
+
+class FluxKernels:
+    """The four DG kernels compiled for one flux law (see :func:`flux_kernels`).
+
+    ``volume_1d, faces_1d, volume_2d, faces_2d`` take the arguments of the templates of the same
+    name in this module; ``args(flux)`` gives the flux's part of them.
+    """
+
+    def __init__(self, formula, nparams: int, tag: str):
+        g = dict(globals())
+        inline = {"fastmath": _FM, "inline": "always"}
+        g["_formula"] = numba.njit(**inline)(formula)
+        g["_F"] = numba.njit(**inline)(_copy(_ADAPTERS[nparams], g, ""))
+        g["_godunov_z_sel"] = numba.njit(**inline)(_copy(_godunov_z_sel, g, ""))
+        self.tag = tag
+        self.volume_1d = _Kernel(volume_1d, g, tag)
+        self.faces_1d = _Kernel(faces_1d, g, tag)
+        self.volume_2d = _Kernel(volume_2d, g, tag)
+        self.faces_2d = _Kernel(faces_2d, g, tag)
+
+    @staticmethod
+    def args(flux) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+        """``(params, ext, Fext)``: the parameters, the interior extrema of F and F there.
+
+        A law without interior extremum gets the candidate phi = 0, an end of every interval
+        that contains it (so it changes no min/max): numba wants no empty tuple there.
+        """
+        ext = tuple(float(e) for e in flux.extrema) or (0.0,)
+        return tuple(flux.params), ext, tuple(float(flux.F(e)) for e in ext)
+
+
+_FLUX_KERNELS: dict[tuple, FluxKernels] = {}
+
+
+def flux_kernels(flux) -> FluxKernels:
+    """The DG kernels for the flux law of ``flux`` (a ``dgseg.physics.FluxLaw``), memoised.
+
+    One copy per ``formula``: its digest (bytecode, constants, names) is part of the cache name,
+    so editing a formula never reuses stale object code.  The formula must be plain arithmetic
+    on its arguments (it is inlined; a global helper it calls is not part of the digest).
+    """
+    formula = type(flux).formula
+    nparams = len(flux.params)
+    if nparams >= len(_ADAPTERS):
+        raise ValueError(f"a flux law takes at most {len(_ADAPTERS) - 1} parameters")
+    key = (formula, nparams)
+    if key not in _FLUX_KERNELS:
+        tag = f"__{type(flux).__name__}_{_digest(formula.__code__)[:12]}"
+        _FLUX_KERNELS[key] = FluxKernels(formula, nparams, tag)
+    return _FLUX_KERNELS[key]
+
+
+def _digest(code: types.CodeType) -> str:
+    """A digest of what a function computes (stable across processes, unlike ``id``)."""
+    h = hashlib.sha256(code.co_code)
+    h.update(repr((code.co_names, code.co_varnames, code.co_argcount)).encode())
+    for c in code.co_consts:
+        h.update(_digest(c).encode() if isinstance(c, types.CodeType) else repr(c).encode())
+    return h.hexdigest()
 
 
 # ---------------------------------------------------------------------------------------------
