@@ -8,11 +8,17 @@ The weak form on an element K, for the law ``phi_t + div f(phi) = 0`` with
 with ``G`` the Godunov flux of ``riemann.py``.  The coefficients are in the basis of
 ``tables.py``; all elements share one affine map, so the reference mass matrix is inverted once.
 
-Boundary conditions are data (a ghost trace or a wall flag), not branches in the update loop:
+Boundary conditions are data, :class:`Boundaries` (one :class:`Side` per side, built once), read
+by the numpy reference and turned into kernel arguments in one place each.  The chute section
+of TBT14 section 3 is ``Boundaries.chute(phi_in)``:
 
 * x = 0: inflow, weak (upwind) data ``phi_in(z)`` as the exterior trace,
 * x = length: free outflow, the exterior trace equals the interior one,
-* z = 0 and z = 1: walls, zero normal flux (TBT14 section 3: no flux through base and surface).
+* z = 0 and z = 1: walls, zero normal flux (no flux through base and surface).
+
+The x-sides take any of the three kinds; the z-sides are walls (the column too), which is what
+the segregation law has (``F(0) = F(1) = 0`` is not enough: S F must vanish at base and surface
+for every state).
 
 ``rhs`` returns ``dU/dt`` and the net rate at which species-1 volume enters through the
 boundary (inflow minus outflow), so the time loop can close the mass balance exactly.
@@ -30,12 +36,14 @@ Two implementations of ``rhs``, chosen by the ``backend`` field (default
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..physics import BagnoldSegregationFlux, FluxModel, VelocityProfile
+from ..physics import FluxModel, VelocityProfile
 from . import kernels
 from .riemann import godunov_flux, upwind_flux
 from .tables import Tables1D, Tables2D, cfl_coefficient
@@ -53,11 +61,63 @@ def _at_points(S: float | None, S_of_z, z: Array) -> float | Array:
     return S if S_of_z is None else S_of_z(z)
 
 
-def _flux_params(flux: FluxModel) -> tuple[float, int, float, float]:
-    """(k, exponent of the denominator, location and value of the maximum of F) for kernels."""
-    e = 2 if isinstance(flux, BagnoldSegregationFlux) else 1
-    phie = float(flux.phi_max)
-    return float(flux.k), e, phie, float(flux.F(phie))
+SideKind = Literal["inflow", "outflow", "wall"]
+_KIND_CODES = {"inflow": kernels.INFLOW, "outflow": kernels.OUTFLOW, "wall": kernels.WALL}
+
+
+@dataclass(frozen=True)
+class Side:
+    """The boundary condition on one side of the domain (data, not code).
+
+    * ``"inflow"``: weak (upwind) data, ``phi(z)`` is the exterior trace;
+    * ``"outflow"``: free, the exterior trace equals the interior one;
+    * ``"wall"``: zero normal flux.
+    """
+
+    kind: SideKind
+    phi: Callable[[Array], Array] | None = None  # the inflow data phi(z), for "inflow" only
+
+    def __post_init__(self) -> None:
+        if self.kind not in _KIND_CODES:
+            raise ValueError(
+                f"boundary kind must be one of {sorted(_KIND_CODES)}, not {self.kind!r}"
+            )
+        if (self.kind == "inflow") != (self.phi is not None):
+            raise ValueError("give phi(z) for an inflow side, and only for it")
+
+    @property
+    def code(self) -> int:
+        """The kind as the face kernel reads it (``kernels.INFLOW``, ``OUTFLOW``, ``WALL``)."""
+        return _KIND_CODES[self.kind]
+
+    def data(self, z: Array) -> Array | None:
+        """The exterior traces at the face points z (inflow), else None."""
+        if self.kind != "inflow":
+            return None
+        return np.asarray(self.phi(z), dtype=float) * np.ones_like(z)
+
+    def exterior(self, interior: Array, data: Array | None) -> Array:
+        """Exterior trace from the interior one: the inflow data, else the interior itself."""
+        return data if self.kind == "inflow" else interior
+
+
+WALL = Side("wall")
+OUTFLOW = Side("outflow")
+
+
+@dataclass(frozen=True)
+class Boundaries:
+    """The four sides of the section (x = 0 west, x = L east, z = 0 south, z = 1 north)."""
+
+    west: Side
+    east: Side = OUTFLOW
+    south: Side = WALL
+    north: Side = WALL
+
+    @classmethod
+    def chute(cls, phi_in: Callable[[Array], Array]) -> Boundaries:
+        """TBT14's chute: inflow ``phi_in(z)`` at x = 0, free outflow, base and surface walls."""
+        return cls(west=Side("inflow", phi_in))
 
 
 def _padded(values, n: int) -> Array:
@@ -100,17 +160,17 @@ class Column1D:
         t = self.tables
         Mh = t.Minv / self.h
         nq = 0 if t.p == 0 else t.Vq.shape[0]  # the volume term vanishes for p = 0
-        k, e, phie, ge = _flux_params(self.flux)
+        self._kernels = kernels.flux_kernels(self.flux)
+        params, ext, Fext = self._kernels.args(self.flux)
         self._kvol = (
             np.ascontiguousarray(t.Vq[:nq]),
             np.ascontiguousarray((t.Dq @ Mh)[:nq]),
             np.ascontiguousarray(np.broadcast_to(-self.Sq * t.wq, (self.nz, t.Vq.shape[0]))),
             t.Thi.copy(),
             t.Tlo.copy(),
-            k,
-            e,
+            params,
         )
-        self._kface = (t.Thi @ Mh, t.Tlo @ Mh, _padded(self.Sf, self.nz - 1), k, e, phie, ge)
+        self._kface = (t.Thi @ Mh, t.Tlo @ Mh, _padded(self.Sf, self.nz - 1), params, ext, Fext)
         self._top = np.empty(self.nz)
         self._bot = np.empty(self.nz)
 
@@ -136,11 +196,11 @@ class Column1D:
 
     def rhs_volume(self, U: Array, out: Array) -> None:
         """Fast path, part 1: volume term into ``out`` and the end traces (kept inside)."""
-        kernels.volume_1d(U, out, *self._kvol, self._top, self._bot)
+        self._kernels.volume_1d(U, out, *self._kvol, self._top, self._bot)
 
     def rhs_faces(self, out: Array) -> float:
         """Fast path, part 2: lifted Godunov fluxes added to ``out``; the inflow rate (0)."""
-        kernels.faces_1d(out, self._top, self._bot, *self._kface)
+        self._kernels.faces_1d(out, self._top, self._bot, *self._kface)
         return 0.0
 
     def rhs_numpy(self, U: Array) -> tuple[Array, float]:
@@ -157,18 +217,15 @@ class Column1D:
         r[:-1] -= G[:, None] * t.Thi[None, :]
         return r @ (t.Minv / self.h), 0.0
 
-    def element_points(self, nsub: int) -> tuple[Array, Array]:
-        """Reference points of an ``nsub``-cell subdivision and their physical z (per element)."""
-        Xs = np.linspace(0.0, 1.0, nsub + 1)
-        return Xs, self.z0[:, None] + self.h * Xs[None, :]
-
 
 @dataclass
 class Section2D:
     """Scene ``xz``: ``phi_t + (u(z) phi)_x - (S F(phi))_z = 0`` on [0, L] x [0, 1].
 
-    ``phi_in(z)`` is the inflow data at x = 0.  Elements are numbered row by row (z slow), the
-    coefficient array has shape (nz, nx, nb).
+    ``phi_in(z)`` is the inflow data at x = 0 of TBT14's chute (``Boundaries.chute``); or give
+    ``boundaries`` instead.  Elements are numbered row by row (z slow), the coefficient array
+    has shape (nz, nx, nb).  ``ghost_west`` (``ghost_east``) holds the exterior traces of an
+    inflow side at the x-face points, shape (nz, 1, nf), else None.
     """
 
     tables: Tables2D
@@ -177,14 +234,22 @@ class Section2D:
     length: float
     flux: FluxModel
     velocity: VelocityProfile
-    phi_in: object  # callable z -> phi
+    phi_in: object = None  # callable z -> phi: the chute's inflow data (or give boundaries)
     S: float | None = None
     S_of_z: object = None
     backend: str | None = None  # "numba" (fused kernels) or "numpy"; None: kernels default
+    boundaries: Boundaries | None = None
 
     def __post_init__(self) -> None:
         t = self.tables
         self.backend = kernels.resolve(self.backend)
+        if (self.phi_in is None) == (self.boundaries is None):
+            raise ValueError("give exactly one of phi_in (the chute's inflow) and boundaries")
+        if self.boundaries is None:
+            self.boundaries = Boundaries.chute(self.phi_in)
+        bc = self.boundaries
+        if bc.south.kind != "wall" or bc.north.kind != "wall":
+            raise ValueError("the sides z = 0 and z = 1 must be walls (no other kind there)")
         self.hx = self.length / self.nx
         self.hz = 1.0 / self.nz
         self.x0 = np.arange(self.nx) * self.hx
@@ -194,7 +259,8 @@ class Section2D:
         self.Sq = _at_points(self.S, self.S_of_z, zq)
         zfx = self.z0[:, None, None] + self.hz * t.sf[None, None, :]  # x-faces (nz, 1, nf)
         self.uf = self.velocity.u(zfx)
-        self.ghost_west = np.asarray(self.phi_in(zfx), dtype=float) * np.ones_like(zfx)
+        self.ghost_west = bc.west.data(zfx)
+        self.ghost_east = bc.east.data(zfx)
         zfz = np.arange(1, self.nz)[:, None, None] * self.hz  # interior z-faces (nz-1, 1, 1)
         self.Sf = _at_points(self.S, self.S_of_z, zfz)
         self.ax = self.velocity.u_max
@@ -213,6 +279,13 @@ class Section2D:
         nq = 0 if t.p == 0 else t.Vq.shape[0]
         nz, nf = self.nz, t.wf.size
         c = np.ascontiguousarray
+        self._kernels = kernels.flux_kernels(self.flux)
+        params, ext, Fext = self._kernels.args(self.flux)
+        bc = self.boundaries
+        ghost = [
+            np.zeros((nz, nf)) if g is None else c(g[:, 0, :])
+            for g in (self.ghost_west, self.ghost_east)
+        ]
         uq = np.broadcast_to(self.uq, (nz, 1, t.Vq.shape[0]))[:, 0]
         Sq = np.broadcast_to(self.Sq, (nz, 1, t.Vq.shape[0]))[:, 0]
         self._kvol = (
@@ -221,25 +294,26 @@ class Section2D:
             c((t.DZq @ Mi)[:nq]),
             c(self.hz * t.wq * uq),
             c(-self.hx * t.wq * Sq),
-            *_flux_params(self.flux)[:2],
+            params,
             bool(self.az > 0.0),
             c(t.TE),
             c(t.TW),
             c(t.TN),
             c(t.TS),
         )
-        k, e, phie, ge = _flux_params(self.flux)
         Sf = _padded(np.reshape(np.broadcast_to(self.Sf, (nz - 1, 1, 1)), -1), nz - 1)
         self._kface = (
-            c(self.ghost_west[:, 0, :]),
+            bc.west.code,
+            ghost[0],
+            bc.east.code,
+            ghost[1],
             c(np.broadcast_to(self.uf, (nz, 1, nf))[:, 0]),
             c(self.wfx),
             Sf,
             c(self.wfz),
-            k,
-            e,
-            phie,
-            ge,
+            params,
+            ext,
+            Fext,
             bool(self.az > 0.0 and nz > 1),
             c(t.TE @ Mi),
             c(t.TW @ Mi),
@@ -259,13 +333,20 @@ class Section2D:
         return np.inf if rate == 0.0 else cfl_coefficient(self.tables.p) / rate
 
     def x_face_fluxes(self, U: Array) -> Array:
-        """Upwind fluxes through the nx + 1 columns of vertical faces, shape (nz, nx + 1, nf)."""
+        """Upwind fluxes through the nx + 1 columns of vertical faces, shape (nz, nx + 1, nf);
+        the first and last columns are the sides x = 0 and x = L (``self.boundaries``)."""
         t = self.tables
+        bc = self.boundaries
         east = U @ t.TE.T
         west = U @ t.TW.T
-        left = np.concatenate([self.ghost_west, east], axis=1)
-        right = np.concatenate([west, east[:, -1:]], axis=1)  # outflow: exterior = interior
-        return upwind_flux(left, right, self.uf)
+        left = np.concatenate([bc.west.exterior(west[:, :1], self.ghost_west), east], axis=1)
+        right = np.concatenate([west, bc.east.exterior(east[:, -1:], self.ghost_east)], axis=1)
+        F = upwind_flux(left, right, self.uf)
+        if bc.west.kind == "wall":
+            F[:, 0] = 0.0
+        if bc.east.kind == "wall":
+            F[:, -1] = 0.0
+        return F
 
     def rhs(self, U: Array) -> tuple[Array, float]:
         """``dU/dt`` and the species-1 inflow rate through x = 0 minus the outflow at x = L."""
@@ -277,11 +358,11 @@ class Section2D:
 
     def rhs_volume(self, U: Array, out: Array) -> None:
         """Fast path, part 1: volume term into ``out`` and the face traces (kept inside)."""
-        kernels.volume_2d(U, out, *self._kvol, *self._traces)
+        self._kernels.volume_2d(U, out, *self._kvol, *self._traces)
 
     def rhs_faces(self, out: Array) -> float:
         """Fast path, part 2: lifted face fluxes added to ``out``; returns the inflow rate."""
-        return float(kernels.faces_2d(out, *self._traces, *self._kface))
+        return float(self._kernels.faces_2d(out, *self._traces, *self._kface))
 
     def rhs_numpy(self, U: Array) -> tuple[Array, float]:
         """The reference implementation of :meth:`rhs` (readable numpy)."""
@@ -302,11 +383,6 @@ class Section2D:
             r[:-1] -= Fz @ t.TN
         inflow = float(Fx[:, 0].sum() - Fx[:, -1].sum())
         return r @ self.Minv_scaled, inflow
-
-    def element_points(self, nsub: int) -> tuple[Array, Array, Array]:
-        """Reference points of an ``nsub x nsub`` subdivision, physical x (nx, ns), z (nz, ns)."""
-        Xs = np.linspace(0.0, 1.0, nsub + 1)
-        return Xs, self.x0[:, None] + self.hx * Xs[None, :], self.z0[:, None] + self.hz * Xs
 
 
 def project(tables: Tables1D | Tables2D, f_at_points: ArrayLike) -> Array:
