@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import CaseError, unknown_key_error
+from .physics import FLUX_LAWS, make_flux, mixture_k
 
 REQUIRED = object()  # marker: the key has no default
 ABSENT = object()  # marker: optional key without a default (absent from the resolved case)
@@ -110,7 +111,7 @@ TOP: dict[str, Key] = {
 
 TABLES: dict[str, dict[str, Key]] = {
     "mixture": {
-        "flux": _choice("tunuguntla", "tunuguntla", "gray-thornton", doc="F(phi), TBT14 (2.9)"),
+        "flux": _choice("tunuguntla", *FLUX_LAWS, doc="F(phi), TBT14 (2.9)"),
         "size_ratio": Key("float", REQUIRED, **POSITIVE, doc="s = s2/s1"),
         "density_ratio": Key("float", 1.0, **POSITIVE, doc="r = rho2/rho1"),
         "a": Key("float", 3.0, **POSITIVE, doc="pressure-scaling exponent, k = s**a"),
@@ -278,9 +279,9 @@ class Case:
 
     @property
     def k(self) -> float:
-        """``k = s**a`` (1 for Gray & Thornton's flux)."""
+        """The flux law's ``k``: ``s**a``, or 1 for Gray & Thornton's flux (``FLUX_LAWS``)."""
         m = self.data["mixture"]
-        return 1.0 if m["flux"] == "gray-thornton" else m["size_ratio"] ** m["a"]
+        return make_flux(m["flux"], mixture_k(m["size_ratio"], m["a"])).k
 
     @property
     def S(self) -> float | None:
@@ -375,10 +376,7 @@ def validate(doc: dict[str, Any]) -> dict[str, Any]:
 
 def _resolve_flow(data: dict[str, Any]) -> None:
     flow, mix = data["flow"], data["mixture"]
-    try:
-        k = mix["size_ratio"] ** mix["a"]
-    except OverflowError:
-        k = math.inf
+    k = mixture_k(mix["size_ratio"], mix["a"])
     if not 1e-12 <= k <= 1e12:
         raise CaseError(
             "mixture.a",

@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from .physics import SegregationFlux, VelocityProfile
+from .physics import FluxLaw, SegregationFlux, VelocityProfile
 
 Array = NDArray[np.float64]
 Inflow = Literal["homogeneous", "normally-graded"]
@@ -53,6 +53,8 @@ __all__ = [
     "HomogeneousInflow",
     "column_shocks",
     "column_solution",
+    "exact_solution_for",
+    "NoExactSolution",
     "field_xz",
     "full_segregation_distance",
     "graded_shock_paths_ode",
@@ -67,10 +69,10 @@ __all__ = [
 
 
 def _check(S: float, flux: SegregationFlux, phi0: float) -> None:
-    if not isinstance(flux, SegregationFlux):
+    if not getattr(flux, "exact_solutions", False):
         raise TypeError(
-            "exact solutions need a SegregationFlux (TBT14 (2.9)) with constant S; "
-            f"got {type(flux).__name__}"
+            "exact solutions need a flux law that declares them (TBT14 (2.9), SegregationFlux) "
+            f"with constant S; got {type(flux).__name__}"
         )
     if not (flux.k > 0.0 and math.isfinite(flux.k)):
         raise ValueError(f"k must be positive and finite, got {flux.k}")
@@ -528,6 +530,30 @@ def full_segregation_distance(
 ) -> float:
     """Downslope distance (in psi-space units of x) to full segregation for either inflow."""
     return steady_solution(S, flux, phi0, inflow).x_full
+
+
+class NoExactSolution(ValueError):
+    """No solution of this module exists for the flux law or the S asked for (message: why)."""
+
+
+def exact_solution_for(flux: FluxLaw, S: float | None, phi0: float, kind: str) -> Solution:
+    """The exact solution for a flux law, or :class:`NoExactSolution` saying why there is none.
+
+    The one place that decides: the solutions here need a law that declares
+    ``exact_solutions`` (TBT14 (2.9)) and a constant S (``S = None`` stands for a z-dependent
+    one, e.g. the Bagnold shear rate of TBT14 (3.12)).  ``kind`` is the inflow of the steady
+    section (``"homogeneous"``, ``"normally-graded"``) or the initial fill of the column
+    (``"uniform"``, ``"normally-graded"``): the same two problems, with t for x in the column.
+    """
+    if S is None:
+        raise NoExactSolution("exact solutions need a constant S (none for the Bagnold shear rate)")
+    if not flux.exact_solutions:
+        raise NoExactSolution(f"no exact solution for the flux law {type(flux).__name__}")
+    if kind in ("homogeneous", "uniform"):
+        return HomogeneousInflow(S, flux, phi0)
+    if kind == "normally-graded":
+        return GradedInflow(S, flux, phi0)
+    raise ValueError(f"kind must be 'homogeneous', 'uniform' or 'normally-graded', not {kind!r}")
 
 
 # --------------------------------------------------------------------------------------------
