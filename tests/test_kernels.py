@@ -11,7 +11,7 @@ import pytest
 
 from dgseg.dg import kernels
 from dgseg.dg.limiters import bounds_limiter, tvb_limiter_1d, tvb_limiter_2d
-from dgseg.dg.semidiscretisation import Column1D, Section2D
+from dgseg.dg.semidiscretisation import OUTFLOW, WALL, Boundaries, Column1D, Section2D, Side
 from dgseg.dg.tables import tables_1d, tables_2d
 from dgseg.dg.timestepping import SHU_OSHER, ssp_step
 from dgseg.physics import BagnoldSegregationFlux, LinearShear, SegregationFlux, bagnold_S
@@ -279,3 +279,63 @@ def test_rhs_degenerate_meshes(p, shape):
     ref, fast = column(p, "numpy", nz=nz), column(p, "numba", nz=nz)
     U = random_state(ref.shape, 2)
     assert rel(fast.rhs(U)[0], ref.rhs(U)[0]) < TOL
+
+
+# ---------------------------------------------------------------------------------------------
+# Boundary conditions as data: every kind on the x-sides, both paths, and the mass balance
+# ---------------------------------------------------------------------------------------------
+
+
+def _phi_side(z):
+    return 0.9 - 0.5 * np.asarray(z)
+
+
+SIDES = {
+    "chute": None,
+    "closed": Boundaries(west=WALL, east=WALL),
+    "outflow-inflow": Boundaries(west=OUTFLOW, east=Side("inflow", _phi_side)),
+    "inflow-wall": Boundaries(west=Side("inflow", _phi_side), east=WALL),
+}
+
+
+@pytest.mark.parametrize("p", ORDERS)
+@pytest.mark.parametrize("sides", SIDES)
+def test_boundary_kinds_fast_equals_reference_and_balance_mass(sides, p):
+    """numba and numpy agree for every side kind, and the mass rate sum_K int_K dphi/dt equals
+    the returned boundary rate (what enters at x = 0 minus what leaves at x = L): the interior
+    faces cancel, so this sees any flux a side adds or misses (zero for the closed box)."""
+    bc = SIDES[sides]
+    kw = dict(boundaries=bc) if bc is not None else dict(phi_in=_phi_side)
+    semis = [
+        Section2D(
+            tables_2d(p), 9, 6, 1.2, SegregationFlux(2.0), LinearShear(0.3), S=1.1, backend=b, **kw
+        )
+        for b in ("numba", "numpy")
+    ]
+    for seed in range(3):
+        U = random_state(semis[0].shape, seed)
+        (r1, in1), (r2, in2) = (s.rhs(U) for s in semis)
+        assert rel(r1, r2) < TOL and abs(in1 - in2) < TOL
+        t = semis[1].tables
+        rate = float((r2 @ t.mean).sum() * semis[1].cell_measure)
+        assert abs(rate - in2) < 1e-13
+        if sides == "closed":
+            assert abs(in2) == 0.0
+    # the default west side is the chute's inflow; ghost traces exist only on inflow sides
+    assert (semis[1].ghost_west is None) == (bc is not None and bc.west.kind != "inflow")
+    assert (semis[1].ghost_east is None) == (bc is None or bc.east.kind != "inflow")
+
+
+def test_boundaries_are_validated():
+    t = tables_2d(1)
+    args = (t, 4, 3, 1.0, SegregationFlux(2.0), LinearShear(0.0))
+    with pytest.raises(ValueError, match="exactly one"):
+        Section2D(*args, _phi_side, boundaries=Boundaries.chute(_phi_side), S=1.0)
+    with pytest.raises(ValueError, match="exactly one"):
+        Section2D(*args, S=1.0)
+    with pytest.raises(ValueError, match="walls"):
+        Section2D(*args, boundaries=Boundaries(west=WALL, south=OUTFLOW), S=1.0)
+    with pytest.raises(ValueError, match="phi"):
+        Side("inflow")
+    with pytest.raises(ValueError, match="kind"):
+        Side("periodic")
