@@ -16,9 +16,8 @@ of TBT14 section 3 is ``Boundaries.chute(phi_in)``:
 * x = length: free outflow, the exterior trace equals the interior one,
 * z = 0 and z = 1: walls, zero normal flux (no flux through base and surface).
 
-The x-sides take any of the three kinds; the z-sides are walls (the column too), which is what
-the segregation law has (``F(0) = F(1) = 0`` is not enough: S F must vanish at base and surface
-for every state).
+The x-sides take any of the three kinds.  Base and surface are walls (those of the column
+too): no other kind is implemented there, and a ``Boundaries`` that asks for one is refused.
 
 ``rhs`` returns ``dU/dt`` and the net rate at which species-1 volume enters through the
 boundary (inflow minus outflow), so the time loop can close the mass balance exactly.
