@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
+from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
@@ -97,12 +98,14 @@ class FluxLaw:
         """Derivative ``F'(phi)``."""
         return self.derivative(np.asarray(phi, dtype=float), *self.params)
 
-    @property
+    # the fallbacks are computed once per instance (cached_property writes the instance dict
+    # directly, which a frozen dataclass allows); a law with a closed form overrides them
+    @cached_property
     def extrema(self) -> tuple[float, ...]:
         """Interior extrema of F in (0, 1), increasing (general fallback: see the class)."""
         return _sampled_extrema(self.dF)
 
-    @property
+    @cached_property
     def max_abs_dF(self) -> float:
         """``max |F'|`` on [0, 1] (general fallback: sampled on 65537 points)."""
         return float(np.max(np.abs(self.dF(np.linspace(0.0, 1.0, _DF_GRID)))))
