@@ -20,7 +20,7 @@ from dgseg.dg.riemann import godunov_flux, sampled_godunov_flux
 from dgseg.dg.semidiscretisation import Column1D, Section2D
 from dgseg.dg.tables import tables_1d, tables_2d
 from dgseg.dg.timestepping import ssp_step
-from dgseg.exact import NoExactSolution, exact_solution_for
+from dgseg.exact import GradedInflow, NoExactSolution, exact_solution_for
 from dgseg.physics import FLUX_LAWS, FluxLaw, LinearShear, SegregationFlux, make_flux
 
 
@@ -90,8 +90,14 @@ def test_exact_solutions_are_refused_for_a_law_that_does_not_declare_them():
         exact_solution_for(ToyFlux(), 1.0, 0.3, "uniform")
     with pytest.raises(NoExactSolution, match="constant S"):
         exact_solution_for(SegregationFlux(2.0), None, 0.3, "homogeneous")
-    sol = exact_solution_for(SegregationFlux(2.0), 1.0, 0.3, "homogeneous")
+    f = SegregationFlux(2.0)
+    sol = exact_solution_for(f, 1.0, 0.3, "homogeneous")
     assert sol.x_s == pytest.approx((0.3 + 0.7 * 2.0) / 1.0)
+    # the column's fills name the same two problems
+    assert exact_solution_for(f, 1.0, 0.3, "uniform") == sol
+    assert exact_solution_for(f, -1.0, 0.3, "normally-graded") == GradedInflow(-1.0, f, 0.3, 1)
+    with pytest.raises(ValueError, match="kind"):
+        exact_solution_for(f, 1.0, 0.3, "inverse")
 
 
 def _rel(a, b):
