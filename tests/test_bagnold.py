@@ -9,7 +9,6 @@ time-dependent solver against the x-march, and the upper shock of figure 2(a-d).
 
 import numpy as np
 import pytest
-from dgseg.steady import march_x, run_steady
 from test_riemann import brute_force
 
 import dgseg
@@ -19,6 +18,8 @@ from dgseg.dg.semidiscretisation import Section2D
 from dgseg.dg.tables import gauss, tables_1d, tables_2d
 from dgseg.physics import BagnoldProfile, BagnoldSegregationFlux, bagnold_S
 from dgseg.problems import section_case
+from dgseg.runs.compose import build_semidiscretisation
+from dgseg.runs.steady import march_x, run_steady
 
 FIG2 = {"s": 1.26, "r": 0.5, "a": 3.0, "M": 0.1}  # s^a - r = 1.5, S(0) = 0.15, k = 2.0004
 
@@ -241,7 +242,7 @@ def test_no_visible_upper_shock_with_bagnold_shear_rate():
             case = bagnold_case(mesh__nx=8, mesh__nz=nz)
         else:
             case = section_case(mesh__length=4.0, mesh__nx=8, mesh__nz=nz)
-        semi = dgseg.solve.build_semidiscretisation(case)
+        semi = build_semidiscretisation(case)
         xs = np.array([0.5, 1.0, 2.0, 4.0])
         m = march_x(case, semi, xs, psi_mesh="uniform")
         for x, U in zip(xs, m.states, strict=True):

@@ -10,8 +10,14 @@ import numpy as np
 import pytest
 
 from dgseg.dg import kernels
-from dgseg.dg.limiters import bounds_limiter, tvb_limiter_1d, tvb_limiter_2d
-from dgseg.dg.semidiscretisation import Column1D, Section2D
+from dgseg.dg.limiters import (
+    bounds_limiter,
+    tvb_limiter_1d,
+    tvb_limiter_2d,
+    venkat_limiter_1d,
+    venkat_limiter_2d,
+)
+from dgseg.dg.semidiscretisation import OUTFLOW, WALL, Boundaries, Column1D, Section2D, Side
 from dgseg.dg.tables import tables_1d, tables_2d
 from dgseg.dg.timestepping import SHU_OSHER, ssp_step
 from dgseg.physics import BagnoldSegregationFlux, LinearShear, SegregationFlux, bagnold_S
@@ -150,17 +156,13 @@ def test_tvb_2d_fast_equals_reference(p, M, shape):
 @pytest.mark.parametrize("p", [1, 2, 3])
 @pytest.mark.parametrize("K", [1.0, 5.0])
 def test_venkat_fast_equals_reference(p, K):
-    from dgseg.dg.limiters import venkat_limiter_1d_fast, venkat_limiter_2d_fast
-    from dgseg.dg.smooth_limiter import venkat_limiter_1d, venkat_limiter_2d
-
     col = column(p, "numpy")
     for seed in range(3):
         U = random_state(col.shape, seed)
         U[::3] = 0.5 + 0.01 * U[::3]
         A, B = U.copy(), U.copy()
-        with kernels.use_backend("numpy"):  # the numpy reference (it calls the kernel otherwise)
-            na = venkat_limiter_1d(A, col.tables, col.h, K)
-        nb = venkat_limiter_1d_fast(B, col.tables, col.h, K)
+        na = venkat_limiter_1d(A, col.tables, col.h, K, backend="numpy")
+        nb = venkat_limiter_1d(B, col.tables, col.h, K, backend="numba")
         assert na == nb and rel(B, A) < TOL
     for nx, nz in [(13, 9), (5, 1), (1, 4)]:
         sec = section(p, "numpy", nx=nx, nz=nz)
@@ -170,12 +172,9 @@ def test_venkat_fast_equals_reference(p, K):
             U = random_state(sec.shape, seed)
             U[::2] = 0.5 + 0.01 * U[::2]
             A, B = U.copy(), U.copy()
-            with kernels.use_backend("numpy"):
-                na = venkat_limiter_2d(A, t, sec.hx, sec.hz, K, im)
-            nb = venkat_limiter_2d_fast(B, t, sec.hx, sec.hz, K, im)
+            na = venkat_limiter_2d(A, t, sec.hx, sec.hz, K, im, backend="numpy")
+            nb = venkat_limiter_2d(B, t, sec.hx, sec.hz, K, im, backend="numba")
             assert na == nb and rel(B, A) < TOL
-    with kernels.use_backend("numpy"):
-        assert venkat_limiter_1d_fast(U.reshape(-1, t.nb)[:5].copy(), col.tables, 0.1, K) is None
 
 
 @pytest.mark.parametrize("scheme", sorted(SHU_OSHER))
@@ -224,9 +223,8 @@ def parallel_kernels():
 @pytest.mark.parametrize("p", [0, 1, 3])
 @pytest.mark.parametrize("scene", ["z", "xz"])
 def test_parallel_kernels_equal_reference(parallel_kernels, scene, p):
-    """The prange copies: no write conflicts, same reductions (inflow rate, counts)."""
-    from dgseg.dg.limiters import venkat_limiter_1d_fast, venkat_limiter_2d_fast
-    from dgseg.dg.smooth_limiter import venkat_limiter_1d, venkat_limiter_2d
+    """The prange copies: no write conflicts, same reductions (inflow rate, counts); every
+    limiter's kernel against its numpy reference (``backend`` named on both sides)."""
 
     kw = {"nx": 131, "nz": 17} if scene == "xz" else {}
     ref = section(p, "numpy", **kw) if scene == "xz" else column(p, "numpy", nz=517)
@@ -246,15 +244,16 @@ def test_parallel_kernels_equal_reference(parallel_kernels, scene, p):
             nb = tvb_limiter_1d(B, t, ref.h, 0.0, backend="numba")
             assert na == nb and rel(B, A) < TOL
             A, B = U.copy(), U.copy()
-            assert venkat_limiter_1d(A, t, ref.h, 5.0) == venkat_limiter_1d_fast(B, t, ref.h, 5.0)
+            na = venkat_limiter_1d(A, t, ref.h, 5.0, backend="numpy")
+            assert na == venkat_limiter_1d(B, t, ref.h, 5.0, backend="numba")
         else:
             im = (ref.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
             na = tvb_limiter_2d(A, t, ref.hx, ref.hz, 0.0, im, backend="numpy")
             nb = tvb_limiter_2d(B, t, ref.hx, ref.hz, 0.0, im, backend="numba")
             assert na == nb and rel(B, A) < TOL
             A, B = U.copy(), U.copy()
-            na = venkat_limiter_2d(A, t, ref.hx, ref.hz, 5.0, im)
-            assert na == venkat_limiter_2d_fast(B, t, ref.hx, ref.hz, 5.0, im)
+            na = venkat_limiter_2d(A, t, ref.hx, ref.hz, 5.0, im, backend="numpy")
+            assert na == venkat_limiter_2d(B, t, ref.hx, ref.hz, 5.0, im, backend="numba")
         assert rel(B, A) < TOL
     dt = 0.5 * ref.stable_dt()
     V = np.clip(U, 0.0, 1.0)
@@ -279,3 +278,63 @@ def test_rhs_degenerate_meshes(p, shape):
     ref, fast = column(p, "numpy", nz=nz), column(p, "numba", nz=nz)
     U = random_state(ref.shape, 2)
     assert rel(fast.rhs(U)[0], ref.rhs(U)[0]) < TOL
+
+
+# ---------------------------------------------------------------------------------------------
+# Boundary conditions as data: every kind on the x-sides, both paths, and the mass balance
+# ---------------------------------------------------------------------------------------------
+
+
+def _phi_side(z):
+    return 0.9 - 0.5 * np.asarray(z)
+
+
+SIDES = {
+    "chute": None,
+    "closed": Boundaries(west=WALL, east=WALL),
+    "outflow-inflow": Boundaries(west=OUTFLOW, east=Side("inflow", _phi_side)),
+    "inflow-wall": Boundaries(west=Side("inflow", _phi_side), east=WALL),
+}
+
+
+@pytest.mark.parametrize("p", ORDERS)
+@pytest.mark.parametrize("sides", SIDES)
+def test_boundary_kinds_fast_equals_reference_and_balance_mass(sides, p):
+    """numba and numpy agree for every side kind, and the mass rate sum_K int_K dphi/dt equals
+    the returned boundary rate (what enters at x = 0 minus what leaves at x = L): the interior
+    faces cancel, so this sees any flux a side adds or misses (zero for the closed box)."""
+    bc = SIDES[sides]
+    kw = dict(boundaries=bc) if bc is not None else dict(phi_in=_phi_side)
+    semis = [
+        Section2D(
+            tables_2d(p), 9, 6, 1.2, SegregationFlux(2.0), LinearShear(0.3), S=1.1, backend=b, **kw
+        )
+        for b in ("numba", "numpy")
+    ]
+    for seed in range(3):
+        U = random_state(semis[0].shape, seed)
+        (r1, in1), (r2, in2) = (s.rhs(U) for s in semis)
+        assert rel(r1, r2) < TOL and abs(in1 - in2) < TOL
+        t = semis[1].tables
+        rate = float((r2 @ t.mean).sum() * semis[1].cell_measure)
+        assert abs(rate - in2) < 1e-13
+        if sides == "closed":
+            assert abs(in2) == 0.0
+    # the default west side is the chute's inflow; ghost traces exist only on inflow sides
+    assert (semis[1].ghost_west is None) == (bc is not None and bc.west.kind != "inflow")
+    assert (semis[1].ghost_east is None) == (bc is None or bc.east.kind != "inflow")
+
+
+def test_boundaries_are_validated():
+    t = tables_2d(1)
+    args = (t, 4, 3, 1.0, SegregationFlux(2.0), LinearShear(0.0))
+    with pytest.raises(ValueError, match="exactly one"):
+        Section2D(*args, _phi_side, boundaries=Boundaries.chute(_phi_side), S=1.0)
+    with pytest.raises(ValueError, match="exactly one"):
+        Section2D(*args, S=1.0)
+    with pytest.raises(ValueError, match="walls"):
+        Section2D(*args, boundaries=Boundaries(west=WALL, south=OUTFLOW), S=1.0)
+    with pytest.raises(ValueError, match="phi"):
+        Side("inflow")
+    with pytest.raises(ValueError, match="kind"):
+        Side("periodic")
