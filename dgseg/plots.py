@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
 from .exact import GradedInflow, HomogeneousInflow, Solution, shock_lines_xz
-from .physics import LinearShear, SegregationFlux, VelocityProfile
+from .physics import LinearShear, SegregationFlux, VelocityProfile, mixture_k
 
 Array = NDArray[np.float64]
 
@@ -67,7 +67,7 @@ def figure1_data(
     heights z (NaN where a shock does not exist).
     """
     velocity = LinearShear(alpha)
-    models = {"model": SegregationFlux(s**a), "gray-thornton": SegregationFlux(1.0)}
+    models = {"model": SegregationFlux(mixture_k(s, a)), "gray-thornton": SegregationFlux(1.0)}
     sols = [{m: HomogeneousInflow(S, f, p) for m, f in models.items()} for p in phi0s]
     if x_max is None:
         x_max = float(np.ceil(2.4 * max(sol.x_s for d in sols for sol in d.values())) / 2.0)
@@ -110,7 +110,7 @@ def plot_figure1(
     fig = _new_figure(figsize, dpi)
     axes = fig.subplots(1, len(panels), sharey=True, squeeze=False)[0]
     labels = {
-        "model": f"TBT14, a = {a:g}, s = {s:g} (k = {s**a:.3g})",
+        "model": f"TBT14, a = {a:g}, s = {s:g} (k = {mixture_k(s, a):.3g})",
         "gray-thornton": "Gray & Thornton (2005)",
     }
     styles = {"model": _MODEL_STYLE, "gray-thornton": _GT_STYLE}

@@ -20,51 +20,32 @@ from .. import __version__
 from ..case import Case
 from ..dg.fields import evaluate, sample_points
 from ..errors import CaseError
-from ..exact import (
-    GradedInflow,
-    HomogeneousInflow,
-    column_shocks,
-    column_solution,
-    field_xz,
-    shock_lines_xz,
-)
+from ..exact import NoExactSolution, Solution, exact_solution_for, field_xz, shock_lines_xz
 from ..io.outputs import Result, new_summary, prepare_outdir, write_summary
 from ..io.xdmf import XdmfSeriesWriter
-from ..physics import SegregationFlux, make_velocity
+from ..physics import make_flux, make_velocity
 
 Array = np.ndarray
 
 
-def _require_constant_S(case: Case) -> None:
-    if case.flow.shear_rate != "constant":
-        raise CaseError(
-            "flow.shear_rate",
-            case.flow.shear_rate,
-            "exact solutions exist for 'constant' only (use kind = 'dg' for 'bagnold')",
-        )
-
-
-def exact_solution(case: Case) -> HomogeneousInflow | GradedInflow:
-    """The exact steady solution (in x, psi) for a scene-xz case."""
-    _require_constant_S(case)
-    flux = SegregationFlux(case.k)
-    if case.inflow.kind == "homogeneous":
-        return HomogeneousInflow(case.S, flux, case.inflow.phi0)
-    return GradedInflow(case.S, flux, case.inflow.phi0)
-
-
-def exact_column(case: Case):
-    """``phi(t, z)`` of the column (scene z) as a function."""
-    _require_constant_S(case)
-    flux = SegregationFlux(case.k)
-    S, phi0, kind = case.S, case.initial.phi, case.initial.kind
-    return lambda t, z: column_solution(t, z, S, flux, phi0, kind)
+def exact_solution(case: Case) -> Solution:
+    """The exact solution of a case: the steady section (x for time, in psi) or the column
+    (t for time, z for psi); ``CaseError`` where there is none (``exact.exact_solution_for``)."""
+    flux = make_flux(case.mixture.flux, case.k, case.flow.shear_rate)
+    if case.scene == "xz":
+        phi0, kind = case.inflow.phi0, case.inflow.kind
+    else:
+        phi0, kind = case.initial.phi, case.initial.kind
+    try:
+        return exact_solution_for(flux, case.S, phi0, kind)
+    except NoExactSolution as e:
+        raise CaseError("flow.shear_rate", case.flow.shear_rate, str(e)) from None
 
 
 def exact_at(case: Case, t: float, x: Array | None, z: Array) -> Array:
     """The exact phi of a case at time t (scene z) or at steady state (scene xz)."""
     if case.scene == "z":
-        return exact_column(case)(t, z)
+        return exact_solution(case).phi(t, z)
     velocity = make_velocity(case.flow.velocity, case.flow.alpha)
     return field_xz(x, z, exact_solution(case), velocity)
 
@@ -86,14 +67,13 @@ def run_exact(case: Case, outdir: str | Path = "out", *, force: bool = False) ->
     """Evaluate a ``kind = "exact"`` case on its mesh and write XDMF/HDF5/JSON."""
     if case.kind != "exact":
         raise CaseError("kind", case.kind, "run_exact takes kind = 'exact' cases")
-    _require_constant_S(case)
+    sol = exact_solution(case)  # refuses a case without one before anything is written
     outdir = Path(outdir)
     paths = prepare_outdir(case.name, outdir, force)
     start = time.perf_counter()
     nsub = case.output.subcells
     summary: dict[str, Any] = new_summary(case.to_dict(), kind="exact")
     if case.scene == "xz":
-        sol = exact_solution(case)
         velocity = make_velocity(case.flow.velocity, case.flow.alpha)
         pts, cells = _grid(case.mesh.length, case.mesh.nx, case.mesh.nz, nsub)
         writer = XdmfSeriesWriter(outdir, case.name, pts, cells, attrs={"dgseg": __version__})
@@ -106,16 +86,14 @@ def run_exact(case: Case, outdir: str | Path = "out", *, force: bool = False) ->
     else:
         pts, cells = _line(case.mesh.nz, nsub)
         writer = XdmfSeriesWriter(outdir, case.name, pts, cells, attrs={"dgseg": __version__})
-        f = exact_column(case)
         end, every = case.time.end, case.output.every
         times = [min(i * every, end) for i in range(int(math.floor(end / every + 1e-9)) + 1)]
         if times[-1] < end:
             times.append(end)
-        flux = SegregationFlux(case.k)
         shocks = []
         for t in times:
-            writer.write_step(t, {"phi": f(t, pts[:, 0])})
-            s = column_shocks(t, case.S, flux, case.initial.phi, case.initial.kind)
+            writer.write_step(t, {"phi": sol.phi(t, pts[:, 0])})
+            s = sol.shocks(t)
             shocks.append({k: (float(v) if np.isfinite(v) else None) for k, v in s.items()})
         summary["shocks"] = {"time": times, "z": shocks}
     summary.update(
