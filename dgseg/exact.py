@@ -1,7 +1,7 @@
 """Exact steady solutions of the segregation law for constant S (TBT14 section 3.1).
 
 With ``psi = int_0^z u dz'`` (TBT14 (3.4)) the steady form of TBT14 (3.1) is the 1-D conservation
-law, x playing the role of time (``shared/REFERENCE.md`` section 2)::
+law, x playing the role of time (``docs/equations.md`` section 2)::
 
     phi_x + (-S F(phi))_psi = 0,   0 <= psi <= 1,   F = 0 at psi = 0, 1,
 
@@ -104,7 +104,7 @@ def jump_slope(
 
 
 # --------------------------------------------------------------------------------------------
-# Homogeneous inflow (REFERENCE.md section 2; TBT14 section 3.1.3, corrected)
+# Homogeneous inflow (docs/equations.md section 2; TBT14 section 3.1.3, corrected)
 # --------------------------------------------------------------------------------------------
 
 
@@ -218,7 +218,7 @@ class HomogeneousInflow:
 
 
 # --------------------------------------------------------------------------------------------
-# Graded inflow (REFERENCE.md section 2; Thornton et al. 2006 for k = 1)
+# Graded inflow (docs/equations.md section 2; Thornton et al. 2006 for k = 1)
 # --------------------------------------------------------------------------------------------
 
 
@@ -241,7 +241,7 @@ class GradedInflow:
     * they meet at ``x_full = (sqrt(1 - psi0) + sqrt(k psi0))**2 / S``, at ``psi = 1 - psi0``,
       where the fan is used up; downstream a stationary interface (phi = 1 below).
 
-    For k = 1 these are Gray & Thornton's / Thornton et al.'s closed forms (REFERENCE.md).  The
+    For k = 1 these are Gray & Thornton's / Thornton et al.'s closed forms (docs/equations.md).  The
     shock formulas solve ``dpsi/dx = -S [F]/[phi]`` with the fan state on one side exactly; see
     ``docs/exact.md`` for the derivation.
 
@@ -583,7 +583,7 @@ def column_solution(
 
     From ``phi(0, z) = phi0`` (``"uniform"``) or from species 1 (mean fraction phi0) on top of
     species 2 (``"normally-graded"``, interface at ``z = 1 - phi0``).  This is the steady
-    problem of REFERENCE.md section 2 with t for x and z for psi (u = 1).
+    problem of docs/equations.md section 2 with t for x and z for psi (u = 1).
     """
     return _column(S, flux, phi0, initial).phi(t, z)
 

@@ -251,7 +251,7 @@ def test_fan_solves_characteristic_equation(S: float, k: float, phi0: float) -> 
 
 
 # --------------------------------------------------------------------------------------------
-# k = 1: Gray & Thornton (2005), Thornton et al. (2006) closed forms (REFERENCE.md section 2)
+# k = 1: Gray & Thornton (2005), Thornton et al. (2006) closed forms (docs/equations.md section 2)
 # --------------------------------------------------------------------------------------------
 
 
