@@ -43,7 +43,7 @@ PHIS = [0.0, 1e-12, 0.5, 1.0 - 1e-12, 1.0]
 ORDERS = [0, 1, 2, 3]
 MESHES = [10, 40]
 # the column's L1 error against the exact solution (two shocks in flight), in element heights:
-# the worst entry of the full matrix measured 1.33 h (p = 0, nz = 10)
+# the worst entry of the full matrix measured 1.32 h (p = 0, nz = 40, k = 0.027, S = 1e3)
 L1_BOUND = 1.5
 
 
