@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from .. import interrupt
-from ..io.outputs import machine_info, prepare_outdir
+from ..io.outputs import new_summary, prepare_outdir
 from ..io.progress import Progress
 from ..io.xdmf import ParticleSeriesWriter
 from . import diagnostics, output
@@ -192,33 +192,32 @@ def summarise(name, d, sim, rows, mix, nbase, wall, setup, steps) -> dict[str, A
         else float("nan")
         for k in ("com_1", "com_2", "com_bulk", "velocity_x")
     }
-    return {
-        "name": name,
-        "kind": "dpm",
-        "case": {"name": name, "kind": "dpm", "dpm": d},
-        "time_reached": sim.time,
-        "steps": sim.steps,
-        "n_particles": {"species_1": mix.n1, "species_2": mix.n2, "base": nbase},
-        "diameters": [mix.d1, mix.d2],
-        "densities": [mix.rho1, mix.rho2],
-        "masses": [mix.m1, mix.m2],
-        "wall_time": wall,
-        "setup_time": setup,
-        "particle_steps_per_second": sim.nflow * steps / wall if wall > 0 else float("nan"),
-        "threads": sim.threads,
+    return new_summary(
+        {"name": name, "kind": "dpm", "dpm": d},
+        name=name,
+        kind="dpm",
+        time_reached=sim.time,
+        steps=sim.steps,
+        n_particles={"species_1": mix.n1, "species_2": mix.n2, "base": nbase},
+        diameters=[mix.d1, mix.d2],
+        densities=[mix.rho1, mix.rho2],
+        masses=[mix.m1, mix.m2],
+        wall_time=wall,
+        setup_time=setup,
+        particle_steps_per_second=sim.nflow * steps / wall if wall > 0 else float("nan"),
+        threads=sim.threads,
         # share of the steps the team of threads ran (the rest: one thread, when that measured
         # faster, e.g. beside another job; system.TeamChoice)
-        "team_fraction": sim.team_steps / sim.steps if sim.threads > 1 and sim.steps else 0.0,
-        "neighbour_rebuilds": sim.rebuilds,
-        "D_com": st.mean,
-        "D_com_error": st.error,
-        "steady": st.steady,
-        "steady_from": st.start,
-        "steady_samples": st.n,
-        "D_com_drift": st.drift,
-        "D_com_final": float(dc[-1]) if dc.size else float("nan"),
-        "steady_means": avg,
-        "max_overlap": float(max((row["max_overlap"] for row in rows), default=float("nan"))),
-        "versions": machine_info(),
-        "command": " ".join(sys.argv),
-    }
+        team_fraction=sim.team_steps / sim.steps if sim.threads > 1 and sim.steps else 0.0,
+        neighbour_rebuilds=sim.rebuilds,
+        D_com=st.mean,
+        D_com_error=st.error,
+        steady=st.steady,
+        steady_from=st.start,
+        steady_samples=st.n,
+        D_com_drift=st.drift,
+        D_com_final=float(dc[-1]) if dc.size else float("nan"),
+        steady_means=avg,
+        max_overlap=float(max((row["max_overlap"] for row in rows), default=float("nan"))),
+        command=" ".join(sys.argv),
+    )
