@@ -13,10 +13,11 @@ TC, E, MU = 0.005, 0.88, 0.5
 RHO = 6.0 / math.pi
 
 
-def collide(r1, rho1, r2, rho2, sp2, v0=1.0, wall=False, sp1=1):
+def collide(r1, rho1, r2, rho2, sp2, v0=1.0, wall=False, sp1=1, contact=None, dt=None):
     """Head-on collision along x (particle 2 fixed if ``sp2 == 0``; against the flat wall if
-    ``wall``). Returns (contact duration, restitution) with the overlap zero crossings found by
-    linear interpolation between steps (resolution well below dt)."""
+    ``wall``) with ``contact`` (default ``Contact()``) and time step ``dt`` (default tc/50).
+    Returns (contact duration, restitution) with the overlap zero crossings found by linear
+    interpolation between steps (resolution well below dt)."""
     if wall:
         sim = Simulation(
             [[5.0, 5.0, r1 + 0.01]],
@@ -27,6 +28,8 @@ def collide(r1, rho1, r2, rho2, sp2, v0=1.0, wall=False, sp1=1):
             g=(0, 0, 0),
             zwall=0.0,
             v=[[0, 0, -v0]],
+            contact=contact,
+            dt=dt,
         )
 
         def overlap():
@@ -37,7 +40,17 @@ def collide(r1, rho1, r2, rho2, sp2, v0=1.0, wall=False, sp1=1):
     else:
         x = [[3.0, 5.0, 5.0], [3.0 + r1 + r2 + 0.01, 5.0, 5.0]]
         v = [[v0, 0, 0], [-v0 if sp2 else 0.0, 0, 0]]
-        sim = Simulation(x, [r1, r2], [rho1, rho2], [sp1, sp2], (12, 10), g=(0, 0, 0), v=v)
+        sim = Simulation(
+            x,
+            [r1, r2],
+            [rho1, rho2],
+            [sp1, sp2],
+            (12, 10),
+            g=(0, 0, 0),
+            v=v,
+            contact=contact,
+            dt=dt,
+        )
 
         def overlap():
             return r1 + r2 - abs(sim.x[1, 0] - sim.x[0, 0])
@@ -109,12 +122,14 @@ def test_collision_restitution_tracks_input():
     assert e == pytest.approx(sim_e, rel=0.02)
 
 
-def sphere_on_incline(theta_deg, mu=MU, R=0.5, t_end=2.0):
+def sphere_on_incline(theta_deg, mu=MU, R=0.5, t_end=2.0, contact=None):
+    """A sphere resting on the flat wall under gravity (sin, 0, -cos) of ``theta_deg``, with
+    ``contact`` (default: tc, e of this module and friction ``mu``); returns the simulation and
+    the series (t, v_x, omega_y, overlap) sampled every 0.05, and the resting overlap."""
     th = math.radians(theta_deg)
     g = (math.sin(th), 0.0, -math.cos(th))
-    sim0 = Simulation(
-        [[1.0, 1.0, 1.0]], [R], RHO, [1], (10, 10), g=g, zwall=0.0, contact=Contact(TC, E, mu)
-    )
+    contact = contact or Contact(TC, E, mu)
+    sim0 = Simulation([[1.0, 1.0, 1.0]], [R], RHO, [1], (10, 10), g=g, zwall=0.0, contact=contact)
     m = sim0.mass[0]
     delta0 = m * math.cos(th) / sim0.KN[1, 0]
     sim = Simulation(
@@ -125,7 +140,7 @@ def sphere_on_incline(theta_deg, mu=MU, R=0.5, t_end=2.0):
         (10, 10),
         g=g,
         zwall=0.0,
-        contact=Contact(TC, E, mu),
+        contact=contact,
     )
     ts, vs, ws, ovs = [], [], [], []
     n = int(round(0.05 / sim.dt))
