@@ -4,7 +4,6 @@ steps in one parallel region, its fall-back, and the cell-order renumbering at l
 from __future__ import annotations
 
 import copy
-import time
 
 import numba
 import numpy as np
@@ -51,14 +50,17 @@ def test_barrier_orders_the_phases():
 
 def test_team_start_gives_up_when_the_threads_do_not_all_run():
     """With one thread the two iterations of the prange run one after the other: the first
-    must give up (not wait for ever) and the second must see that and not start either."""
+    must give up (not wait for ever: it counts its yields, START_YIELDS at most) and the second
+    must see that and not start either. Counted, not timed: the first arrival (PRESENT = 1)
+    marks the team aborted, the second still announces itself, so PRESENT ends at ABORTED + 2,
+    and no barrier was ever passed."""
     numba.set_num_threads(1)
     try:
         a, seen, s = np.zeros(2, np.int64), np.zeros(2, np.int64), sync.new_sync()
-        t0 = time.perf_counter()
         _phases(a, seen, s, 10)
-        assert time.perf_counter() - t0 < 30.0
-        assert seen.tolist() == [-1, -1] and s[sync.PRESENT] >= sync.ABORTED
+        assert seen.tolist() == [-1, -1]
+        assert s[sync.PRESENT] == sync.ABORTED + 2
+        assert s[sync.GENERATION] == 0 and s[sync.ARRIVED] == 0
     finally:
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
 
