@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 from .case import Case
-from .dpm import run_dpm_case, run_sweep_case
 from .errors import CaseError
 from .figures import plot_case
 from .io.outputs import Result
@@ -70,10 +69,16 @@ def run_case(
         raise CaseError("--scheduler", scheduler, "only for kind = 'sweep' cases")
     if case.kind == "exact":
         return run_exact(case, outdir, force=force)
+    # the particle model (numba DEM kernels; dask for sweeps) is loaded only when a case asks
+    # for it: a DG or exact run does not pay its import time
     if case.kind == "dpm":
+        from .dpm import run_dpm_case
+
         doc = case.data["_input"]
         return Result(run_dpm_case(doc, outdir, force=force, quiet=quiet))
     if case.kind == "sweep":
+        from .dpm import run_sweep_case
+
         doc = case.data["_input"]
         return Result(run_sweep_case(doc, outdir, force=force, quiet=quiet, scheduler=scheduler))
     return run(case, outdir, force=force, quiet=quiet, restart=restart)
