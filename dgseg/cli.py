@@ -1,23 +1,35 @@
 """The ``dgseg`` command: a thin shell over the Python API (``dgseg.Case``, ``dgseg.run``).
 
 Exit status: 0 done, 1 the solver diverged, 2 bad input (one line on stderr, no outputs),
-130 interrupted by SIGINT (Ctrl-C), 143 stopped by SIGTERM.  Outputs written before a stop stay
-readable.
+130 interrupted by SIGINT (Ctrl-C), 143 stopped by SIGTERM (one line on stderr, never a
+traceback).  Outputs written before a stop stay readable.
+
+Only the standard library is imported before :func:`main` has installed the signal handlers
+(``dgseg.interrupt``): the heavy imports (numpy, scikit-fem, numba) come after, so a Ctrl-C
+during them is a clean stop.  Run as ``python -m dgseg.cli`` the module holds both signals
+from its first line until then.
 """
 
 from __future__ import annotations
 
-import argparse
 import signal
 import sys
-from pathlib import Path
 
-from . import __version__, interrupt
-from .errors import CaseError
-from .interrupt import Terminated
+from . import interrupt
+
+if __name__ == "__main__":  # pragma: no cover - python -m dgseg.cli (tested in a subprocess)
+    interrupt.hold()
+
+TYPE_CHECKING = False
+if TYPE_CHECKING:
+    import argparse
 
 
 def _parser() -> argparse.ArgumentParser:
+    import argparse
+
+    from . import __version__
+
     p = argparse.ArgumentParser(
         prog="dgseg",
         description=(
@@ -74,9 +86,14 @@ def _summary_line(summary: dict) -> str:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``dgseg run``: validate, then dispatch on the case's kind."""
-    from .case import Case
-    from .solve import run_case
+    from pathlib import Path
 
+    # the heavy imports (numpy, scipy, numba...) are not cut by a stop: one raised inside the
+    # initialisation of a compiled module leaves it half made, and with ``python -m`` makes the
+    # interpreter kill itself with SIGINT at exit; the stop is raised when they are complete
+    with interrupt.deferred():
+        from .case import Case
+        from .solve import run_case
     case = Case.from_toml(args.case)
     outdir = Path(args.outdir)
     summary = run_case(
@@ -97,9 +114,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """``dgseg plot``: the figures of a case from its outputs."""
-    from .case import Case
-    from .figures import plot_case
+    from pathlib import Path
 
+    with interrupt.deferred():  # as in cmd_run
+        from .case import Case
+        from .errors import CaseError
+        from .figures import plot_case
     case = Case.from_toml(args.case)
     if case.kind in ("dpm", "sweep"):
         raise CaseError("kind", case.kind, "figures of particle runs are written by dgseg run")
@@ -108,43 +128,64 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script."""
-    parser = _parser()
-    args = parser.parse_args(argv)
-    if args.command is None:
-        parser.print_help()
-        return 2
-    old = {s: signal.getsignal(s) for s in interrupt.SIGNALS}
-    interrupt.install()
-    try:
-        return cmd_run(args) if args.command == "run" else cmd_plot(args)
-    except CaseError as e:
+def _stop_line(signum: int, forced: bool = False) -> str:
+    """The one line on stderr for a run stopped by ``signum``."""
+    what = "stopped by SIGTERM" if signum == signal.SIGTERM else "interrupted"
+    line = f"dgseg: {what}; outputs so far are kept"
+    if forced:
+        line += f" (the run did not stop by itself within {interrupt.GRACE:g} s)"
+    return line
+
+
+def _report(e: BaseException) -> int:
+    """Exit status and one line on stderr for what ended the command, or re-raise."""
+    from .errors import CaseError
+
+    signum = interrupt.stop_for_pending(e)
+    if signum is not None:
+        # also when a library turned the KeyboardInterrupt into its own error (numba's
+        # compiler may): the signal decides, not the exception's type
+        interrupt.finish()
+        print(_stop_line(signum), file=sys.stderr)
+        return interrupt.exit_code(signum)
+    if isinstance(e, CaseError):
         print(f"dgseg: error: {e}", file=sys.stderr)
         return 2
-    except Terminated:
-        print("dgseg: stopped by SIGTERM; outputs so far are kept", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
-        print("dgseg: interrupted; outputs so far are kept", file=sys.stderr)
-        return 130
-    except OSError as e:  # disk full, permissions, ... while writing outputs
+    if isinstance(e, OSError):  # disk full, permissions, ... while writing outputs
         print(
             f"dgseg: error: cannot write outputs ({e}); steps saved before are kept",
             file=sys.stderr,
         )
         return 1
-    except RuntimeError as e:
+    if isinstance(e, RuntimeError):
         from .dg.timestepping import SolverDiverged
         from .dpm import BlowUp
 
         if isinstance(e, SolverDiverged | BlowUp):
             print(f"dgseg: solver stopped: {e}; outputs up to then are kept", file=sys.stderr)
             return 1
-        raise
+    raise e
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script (exit status: module docstring)."""
+    restore = interrupt.install(_stop_line)  # first: before any heavy import
+    try:
+        interrupt.check()  # a signal held back during start-up
+        parser = _parser()
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help()
+            return 2
+        return cmd_run(args) if args.command == "run" else cmd_plot(args)
+    except SystemExit as e:
+        if interrupt.pending() is None:  # --help, --version, a usage error
+            raise
+        return _report(e)
+    except BaseException as e:
+        return _report(e)
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        restore()
 
 
 if __name__ == "__main__":  # pragma: no cover

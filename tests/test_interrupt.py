@@ -1,11 +1,22 @@
-"""Nothing lost: SIGINT/SIGTERM keep every saved step readable, --restart continues to the same
-answer, and kill -9 at random moments never leaves an unreadable HDF5 file (issue 7)."""
+"""Nothing lost: SIGINT/SIGTERM at any moment end ``dgseg run`` with one line and 130/143, every
+saved step stays readable, --restart continues to the same answer, and kill -9 at random moments
+never leaves an unreadable HDF5 file (issue 7).
+
+No test here depends on the speed of the machine: the runs signalled cannot end by themselves
+(``time.end = 1e9`` with no steady-state stop), and a test waits for an event (a saved step, a
+file) rather than for a time.  A child process gets SIGINT and SIGTERM in their default state
+whatever the parent has (a shell script's background job ignores SIGINT), and blocked until
+``dgseg`` installs its handlers: the interpreter's own start-up (``site``, the environment's
+``.pth`` files) runs before any code of the package and would turn a signal into its own
+traceback; ``dgseg`` holds the signals the same way from its first line (``interrupt.hold``).
+"""
 
 import json
 import os
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 
 import h5py
@@ -34,76 +45,197 @@ nz = {nz}
 [solver]
 order = 1
 [time]
-end = {end}
+end = {end!r}
+steady_tol = 0.0
 [output]
-every = {every}
+every = {every!r}
+"""
+FOREVER = 1e9  # a run that cannot end by itself within any test
+
+LINE = {
+    signal.SIGINT: "dgseg: interrupted; outputs so far are kept",
+    signal.SIGTERM: "dgseg: stopped by SIGTERM; outputs so far are kept",
+}
+CODE = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+# what pip writes for ``[project.scripts] dgseg = "dgseg.cli:main"``
+CONSOLE_SCRIPT = """\
+import re
+import sys
+from dgseg.cli import main
+if __name__ == '__main__':
+    sys.argv[0] = re.sub(r'(-script\\.pyw|\\.exe)?$', '', sys.argv[0])
+    sys.exit(main())
 """
 
 
-def start(tmp_path, nx=40, nz=20, end=50.0, every=0.05, extra=()):
+def child_signals(block: bool = True, ignore_sigint: bool = False, send: int | None = None):
+    """preexec_fn: the child's SIGINT/SIGTERM state, independent of the parent's."""
+
+    def pre() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN if ignore_sigint else signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        if block:
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        if send is not None:  # pending before the interpreter even starts
+            os.kill(os.getpid(), send)
+
+    return pre
+
+
+def entry_points(tmp_path) -> dict[str, list[str]]:
+    script = tmp_path / "dgseg-script"
+    script.write_text(CONSOLE_SCRIPT)
+    return {
+        "python -m dgseg.cli": [sys.executable, "-m", "dgseg.cli"],
+        "python -m dgseg": [sys.executable, "-m", "dgseg"],
+        "console script": [sys.executable, str(script)],
+    }
+
+
+def start(tmp_path, nx=20, nz=10, end=FOREVER, every=0.005, entry=None, extra=(), **signals):
     case = tmp_path / "long.toml"
     case.write_text(CASE.format(nx=nx, nz=nz, end=end, every=every))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "dgseg.cli", "run", str(case), "-o", str(out), "--quiet", *extra]
-    return case, out, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    cmd = [*(entry or [sys.executable, "-m", "dgseg.cli"])]
+    cmd += ["run", str(case), "-o", str(out), "--quiet", *extra]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=child_signals(**signals)
+    )
+    return case, out, proc
 
 
-def wait_for_steps(out, n, proc, timeout=120):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
+def wait_for(cond, proc, what: str, timeout: float = 120.0) -> None:
+    """Wait for an event of the run (the timeout only turns a hang into a failure)."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
         try:
-            info = json.loads((out / "long.json").read_text())
-            if info.get("saved_steps", 0) >= n:
+            if cond():
                 return
-        except (OSError, ValueError):
+        except (OSError, ValueError, KeyError):
             pass
         assert proc.poll() is None, proc.communicate()
-        time.sleep(0.05)
-    raise AssertionError("run did not save steps in time")
+        time.sleep(0.02)
+    raise AssertionError(f"the run did not reach {what}")
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_signal_keeps_saved_steps(tmp_path, sig, code):
-    _, out, proc = start(tmp_path)
-    wait_for_steps(out, 4, proc)
+def saved_steps(out, name="long") -> int:
+    return json.loads((out / f"{name}.json").read_text()).get("saved_steps", 0)
+
+
+def assert_one_line(err: bytes, sig: int) -> None:
+    text = err.decode()
+    assert "Traceback" not in text and "Exception ignored" not in text, text
+    assert text.splitlines() == [LINE[sig]], text
+
+
+def assert_consistent(out, name="long", shape=None) -> None:
+    """Whatever exists is readable: the HDF5 opens, the XDMF lists only steps it holds, and the
+    JSON (if any) says interrupted and counts the same steps."""
+    assert not (out / f"{name}.h5.tmp").exists()
+    h5, xdmf, js = (out / f"{name}.{ext}" for ext in ("h5", "xdmf", "json"))
+    if not h5.exists():
+        assert not js.exists()
+        return
+    with h5py.File(h5) as f:
+        n = f["time"].shape[0]
+        for i in range(n):
+            c = f[f"raw/{i:06d}/coefficients"][()]
+            assert np.isfinite(c).all() and (shape is None or c.shape == shape)
+            assert np.isfinite(f[f"steps/{i:06d}/phi"][()]).all()
+        times_h5 = f["time"][()]
+    times: list[float] = []
+    if xdmf.exists():
+        _, _, times, _ = read_series(xdmf)
+        assert len(times) <= n and np.array_equal(times, times_h5[: len(times)])
+    if js.exists():
+        info = json.loads(js.read_text())
+        assert info["status"] == "interrupted"
+        assert info["saved_steps"] == n == len(times)
+        assert info["stopped_at"] == pytest.approx(times[-1])
+
+
+def test_a_signal_at_any_moment_ends_the_run_cleanly(tmp_path):
+    """20 signals at random moments of runs that cannot end by themselves, eight of them in the
+    first second (interpreter start-up, imports, numba's cache, the first steps): each ends the
+    run with its exit status and one line, and leaves readable, consistent outputs."""
+    rng = np.random.default_rng(11)
+    sigs = rng.permutation([signal.SIGINT] * 12 + [signal.SIGTERM] * 8)
+    moments = np.concatenate([rng.uniform(0.0, 1.0, 8), rng.uniform(0.0, 3.0, 12)])
+    entries = entry_points(tmp_path)
+    names = list(entries)
+    for trial, (sig, moment) in enumerate(zip(sigs, moments, strict=True)):
+        sig = signal.Signals(sig)
+        sub = tmp_path / f"t{trial}"
+        sub.mkdir()
+        entry = names[trial % len(names)]
+        _, out, proc = start(sub, entry=entries[entry])
+        time.sleep(moment)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+        context = f"trial {trial}: {sig.name} at {moment:.3f} s via {entry}"
+        assert proc.returncode == CODE[sig], (context, err)
+        assert_one_line(err, sig)
+        assert_consistent(out, shape=(10, 20, 4))
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_sent_before_start_up_is_not_lost(tmp_path, sig):
+    """The signal is already pending when the interpreter starts: it is handled as soon as the
+    handlers are installed, before anything is read or written."""
+    _, out, proc = start(tmp_path, send=sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == CODE[sig], err
+    assert_one_line(err, sig)
+    assert not out.exists()
+
+
+def test_an_ignored_sigint_stays_ignored(tmp_path):
+    """A background job of a shell script inherits SIGINT ignored and keeps it so (as every POSIX
+    tool); SIGTERM still stops it."""
+    _, out, proc = start(tmp_path, ignore_sigint=True)
+    wait_for(lambda: saved_steps(out) >= 2, proc, "2 saved steps")
+    proc.send_signal(signal.SIGINT)  # discarded by the kernel at once: the process ignores it
+    n = saved_steps(out)
+    wait_for(lambda: saved_steps(out) >= n + 3, proc, "3 more saved steps")
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert_one_line(err, signal.SIGTERM)
+    assert_consistent(out, shape=(10, 20, 4))
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_keeps_saved_steps(tmp_path, sig):
+    _, out, proc = start(tmp_path, nx=40, nz=20, every=0.05)
+    wait_for(lambda: saved_steps(out) >= 4, proc, "4 saved steps")
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == code, err
-    assert b"Traceback" not in err
-    info = json.loads((out / "long.json").read_text())
-    assert info["status"] == "interrupted"
-    points, cells, times, data = read_series(out / "long.xdmf")
-    assert len(times) == info["saved_steps"] >= 4
-    assert info["stopped_at"] == pytest.approx(times[-1])
-    with h5py.File(out / "long.h5") as f:
-        assert f["time"].shape[0] == len(times)
-        for i in range(len(times)):
-            assert f[f"raw/{i:06d}/coefficients"].shape == (20, 40, 4)
-    assert not (out / "long.h5.tmp").exists()
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == CODE[sig], err
+    assert_one_line(err, sig)
+    assert_consistent(out, shape=(20, 40, 4))
+    assert saved_steps(out) >= 4
 
 
 def test_restart_gives_the_uninterrupted_answer(tmp_path):
-    end = 3.0  # long enough that the run cannot finish before the signal arrives
-    case, out, proc = start(tmp_path, nx=20, nz=10, end=end, every=0.05)
-    wait_for_steps(out, 5, proc)
+    """Interrupt a run that cannot end by itself, then restart it with ``end`` a few output
+    steps past where it stopped: the answer is the one of a straight run to that end."""
+    every = 0.05
+    case, out, proc = start(tmp_path, end=FOREVER, every=every)
+    wait_for(lambda: saved_steps(out) >= 5, proc, "5 saved steps")
     proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
+    proc.communicate(timeout=120)
     assert proc.returncode == 130
     stopped = json.loads((out / "long.json").read_text())["stopped_at"]
-    assert stopped < end
+    n = round(stopped / every)
+    assert n >= 4 and stopped == pytest.approx(n * every)
+    end = (n + 3) * every
+    case.write_text(CASE.format(nx=20, nz=10, end=end, every=every))
     r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "dgseg.cli",
-            "run",
-            str(case),
-            "-o",
-            str(out),
-            "--quiet",
-            "--restart",
-        ],
+        [sys.executable, "-m", "dgseg.cli", "run", str(case), "-o", str(out), "--quiet"]
+        + ["--restart"],
         capture_output=True,
+        preexec_fn=child_signals(block=False),
     )
     assert r.returncode == 0, r.stderr
     info = json.loads((out / "long.json").read_text())
@@ -115,7 +247,83 @@ def test_restart_gives_the_uninterrupted_answer(tmp_path):
     assert np.max(np.abs(U - straight.U)) < 1e-13
     assert info["mass_balance"] < 1e-12
     _, _, times, _ = read_series(out / "long.xdmf")
-    assert np.allclose(np.diff(times), 0.05)  # no step lost or repeated across the restart
+    assert np.allclose(np.diff(times), every)  # no step lost or repeated across the restart
+    assert len(times) == n + 4
+
+
+SCRIPT = """
+import signal, sys, time
+from dgseg import interrupt
+restore = interrupt.install(lambda s, forced: f"stopped {{s}} forced={{forced}}", grace={grace})
+{body}
+"""
+
+
+def run_script(body: str, grace: float = 30.0) -> subprocess.CompletedProcess:
+    code = SCRIPT.format(grace=grace, body=textwrap.dedent(body))
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        timeout=120,
+        preexec_fn=child_signals(block=False),
+    )
+
+
+def test_a_stop_dropped_by_python_is_delivered_again():
+    """The handler's KeyboardInterrupt raised inside ``__del__`` is dropped by Python ("Exception
+    ignored in ..."): it comes back at once, silently, in a loop that never checks for it."""
+    r = run_script(
+        """
+        class Dropper:
+            def __del__(self):
+                signal.raise_signal(signal.SIGINT)  # the handler raises here: dropped
+
+        try:
+            d = Dropper()
+            del d
+            while True:  # cannot end by itself, and calls no interrupt.check()
+                time.sleep(0.001)
+        except KeyboardInterrupt:
+            print("stopped in the main loop")
+        """
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.decode().splitlines() == ["stopped in the main loop"]
+    assert r.stderr == b""
+
+
+def test_the_watchdog_ends_a_run_that_swallows_its_stop():
+    """A library that catches the KeyboardInterrupt and never returns: the watchdog ends the
+    process ``grace`` seconds later with one line and 128 + the signal number."""
+    r = run_script(
+        """
+        try:
+            signal.raise_signal(signal.SIGTERM)
+        except KeyboardInterrupt:
+            pass  # swallowed
+        while True:
+            time.sleep(0.001)
+        """,
+        grace=0.5,
+    )
+    assert r.returncode == 143
+    assert r.stderr.decode().splitlines() == [f"stopped {int(signal.SIGTERM)} forced=True"]
+
+
+def test_a_stop_held_by_deferred_is_raised_when_the_block_ends():
+    r = run_script(
+        """
+        done = False
+        try:
+            with interrupt.deferred():
+                signal.raise_signal(signal.SIGINT)
+                done = True  # the block is not cut
+        except KeyboardInterrupt:
+            print("raised after the block", done)
+        """
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.decode().split() == ["raised", "after", "the", "block", "True"]
 
 
 def test_kill9_never_corrupts(tmp_path):
@@ -125,8 +333,8 @@ def test_kill9_never_corrupts(tmp_path):
     for trial in range(8):
         sub = tmp_path / f"t{trial}"
         sub.mkdir()
-        _, out, proc = start(sub, nx=20, nz=10, end=50.0, every=0.002)
-        wait_for_steps(out, 2, proc)
+        _, out, proc = start(sub, every=0.002, block=False)
+        wait_for(lambda out=out: saved_steps(out) >= 2, proc, "2 saved steps")
         time.sleep(rng.uniform(0.0, 1.0))
         os.kill(proc.pid, signal.SIGKILL)
         proc.communicate()

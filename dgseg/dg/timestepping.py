@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import interrupt
 from . import kernels
 
 Array = np.ndarray
@@ -60,7 +61,6 @@ class State:
     step: int = 0
     rhs_evaluations: int = 0
     inflow_integral: float = 0.0  # int_0^t (species-1 inflow - outflow) dt
-    limited_cells: int = 0
     wall_start: float = field(default_factory=time.perf_counter)
     stop_reason: str = ""
 
@@ -101,7 +101,7 @@ def ssp_step(
     (float64 C-contiguous arrays), two numpy expressions otherwise.
     """
     stages = SHU_OSHER[scheme]
-    b = _butcher_cached(scheme) if scheme in SHU_OSHER else butcher_weights(stages)
+    b = _butcher_cached(scheme)
     fast = kernels.resolve(backend) == "numba"
     Ui = U
     inflow = 0.0
@@ -157,19 +157,46 @@ def integrate(
 
     ``admissible(U)`` returns an empty string or a message; a message stops the run with
     :class:`SolverDiverged` (after the callbacks were finalized, so nothing saved is lost).
+
+    A SIGINT/SIGTERM recorded by :mod:`dgseg.interrupt` stops the loop at the next step boundary
+    (:func:`dgseg.interrupt.check`), even if its first ``KeyboardInterrupt`` was lost; an
+    exception raised after such a signal (numba's compiler may wrap the interrupt in its own
+    error on the first step) is re-raised as that stop.
     """
     state = State(U=U0.copy(), t=t0)
-    for cb in callbacks:
-        cb.initialize(state)
+    try:
+        for cb in callbacks:
+            cb.initialize(state)
+        _loop(state, t_end, dt_max, rhs, limit, scheme, callbacks, admissible, backend)
+    except Exception as e:
+        if interrupt.pending() is not None:
+            raise interrupt.stop() from e
+        raise
+    return state
+
+
+def _loop(
+    state: State,
+    t_end: float,
+    dt_max: float,
+    rhs: Callable[[Array], tuple[Array, float]],
+    limit: Callable[[Array], int],
+    scheme: str,
+    callbacks: Sequence[Callback],
+    admissible: Callable[[Array], str] | None,
+    backend: str | None,
+) -> None:
+    """The stepping loop of :func:`integrate`; the callbacks are finalized however it ends."""
     try:
         while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
+            interrupt.check()  # a step boundary: a stop whose first raise was lost ends here
             t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
             dt = min(dt_max, t_stop - state.t)
             # do not leave a sliver of a step before an output time
             if state.t + dt < t_stop and t_stop - (state.t + dt) < 1e-9 * dt_max:
                 dt = t_stop - state.t
             U_old = state.U
-            U_new, inflow, nrhs, limited = ssp_step(U_old, dt, rhs, limit, scheme, backend)
+            U_new, inflow, nrhs, _ = ssp_step(U_old, dt, rhs, limit, scheme, backend)
             state.U = U_new
             state.t = (
                 t_stop if abs(state.t + dt - t_stop) <= 1e-12 * max(1.0, t_stop) else (state.t + dt)
@@ -178,7 +205,6 @@ def integrate(
             state.step += 1
             state.rhs_evaluations += nrhs
             state.inflow_integral += inflow
-            state.limited_cells = limited
             if admissible is not None:
                 msg = admissible(state.U)
                 if msg:
@@ -190,4 +216,3 @@ def integrate(
     finally:
         for cb in callbacks:
             cb.finalize(state)
-    return state
