@@ -119,9 +119,10 @@ def install(
 ) -> Callable[[], None]:
     """Handle SIGINT and SIGTERM as described in the module docstring (main thread only).
 
-    ``message(signum, True)`` is the line the watchdog prints when it ends the process.  A signal
-    that was ignored when the process started (a background job of a shell script) stays
-    ignored, as in every POSIX tool.  Signals blocked by :func:`hold` are released, so one that
+    ``message(signum, True)`` is the line the watchdog prints when it ends the process.  Both
+    signals are handled even if they were ignored when the process started (a background job
+    of a shell script inherits SIGINT ignored): ``kill -INT`` stops a run however it was
+    started.  Signals blocked by :func:`hold` (or by the parent) are released, so one that
     arrived during start-up is handled now.  Returns a function that restores the previous
     handlers and stops the watchdog (for a command run inside a longer-lived process).
     """
@@ -131,12 +132,9 @@ def install(
     _State.hold = 0
     _State.message = message
     _State.grace = grace
-    old = {}
+    old = {s: signal.getsignal(s) for s in SIGNALS}
     for s in SIGNALS:
-        h = signal.getsignal(s)
-        if h is not signal.SIG_IGN:
-            old[s] = h
-            signal.signal(s, _handler)
+        signal.signal(s, _handler)
     old_hook = _State.unraisablehook = sys.unraisablehook
     sys.unraisablehook = _unraisable
     if hasattr(signal, "pthread_sigmask"):

@@ -190,18 +190,15 @@ def test_a_signal_sent_before_start_up_is_not_lost(tmp_path, sig):
     assert not out.exists()
 
 
-def test_an_ignored_sigint_stays_ignored(tmp_path):
-    """A background job of a shell script inherits SIGINT ignored and keeps it so (as every POSIX
-    tool); SIGTERM still stops it."""
-    _, out, proc = start(tmp_path, ignore_sigint=True)
-    wait_for(lambda: saved_steps(out) >= 2, proc, "2 saved steps")
-    proc.send_signal(signal.SIGINT)  # discarded by the kernel at once: the process ignores it
-    n = saved_steps(out)
-    wait_for(lambda: saved_steps(out) >= n + 3, proc, "3 more saved steps")
-    proc.send_signal(signal.SIGTERM)
+def test_sigint_works_when_started_with_sigint_ignored(tmp_path):
+    """A background job of a shell script inherits SIGINT ignored: once running, ``kill -INT``
+    still stops it cleanly."""
+    _, out, proc = start(tmp_path, block=False, ignore_sigint=True)
+    wait_for(lambda: saved_steps(out) >= 2, proc, "2 saved steps")  # handlers installed by now
+    proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 143, err
-    assert_one_line(err, signal.SIGTERM)
+    assert proc.returncode == 130, err
+    assert_one_line(err, signal.SIGINT)
     assert_consistent(out, shape=(10, 20, 4))
 
 
@@ -249,6 +246,75 @@ def test_restart_gives_the_uninterrupted_answer(tmp_path):
     _, _, times, _ = read_series(out / "long.xdmf")
     assert np.allclose(np.diff(times), every)  # no step lost or repeated across the restart
     assert len(times) == n + 4
+
+
+DEM = """name = "dem"
+kind = "dpm"
+[dpm]
+size_ratio = 1.4
+density_ratio = 1.0
+box = [6.0, 4.0, 3.0]
+end = 1e5
+save_every = 0.5
+snapshot_every = 50.0
+"""
+SWEEP = """name = "sw"
+kind = "sweep"
+[sweep]
+size_ratios = [0.8, 1.25]
+density_ratios = [1.0]
+workers = 2
+[dpm]
+box = [6.0, 4.0, 3.0]
+end = 1e5
+save_every = 0.5
+snapshot_every = 50.0
+"""
+
+
+def run_particles(tmp_path, text: str):
+    case = tmp_path / "p.toml"
+    case.write_text(text)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "dgseg.cli", "run", str(case), "-o", str(out), "--quiet"]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=child_signals()
+    )
+    return out, proc
+
+
+def assert_h5_readable(path) -> None:
+    with h5py.File(path) as f:
+        f.visititems(lambda name, obj: obj[()] if isinstance(obj, h5py.Dataset) else None)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_particle_run_stops_cleanly(tmp_path, sig):
+    """A DEM run that cannot end by itself (end = 1e5), signalled once it writes its outputs."""
+    out, proc = run_particles(tmp_path, DEM)
+    wait_for(lambda: (out / "dem.xdmf").exists(), proc, "the particle outputs", timeout=600)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == CODE[sig], err
+    assert_one_line(err, sig)
+    info = json.loads((out / "dem.json").read_text())
+    assert info["status"] == "interrupted" and 0 <= info["final_time"] < 1e5
+    assert_h5_readable(out / "dem.h5")
+
+
+@pytest.mark.slow
+def test_a_sweep_stops_cleanly(tmp_path):
+    """A sweep whose points cannot end by themselves, signalled while its cluster starts."""
+    out, proc = run_particles(tmp_path, SWEEP)
+    wait_for(lambda: (out / "sw").is_dir(), proc, "the sweep's directory", timeout=600)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert_one_line(err, signal.SIGTERM)
+    for h5 in (out / "sw").glob("*.h5"):
+        assert_h5_readable(h5)
+    if (out / "sw.json").exists():
+        assert json.loads((out / "sw.json").read_text())["complete"] is False
 
 
 SCRIPT = """
