@@ -83,3 +83,49 @@ def test_flags_that_do_not_fit_the_kind_are_refused(tmp_path, capsys):
     assert main(["run", str(fig1), "-o", str(tmp_path), "--scheduler", "x:1", "--quiet"]) == 2
     assert "--scheduler" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_an_error_raised_after_a_signal_is_reported_as_the_stop(tmp_path, monkeypatch, capsys):
+    """numba's compiler may catch the KeyboardInterrupt of a Ctrl-C and raise its own error: the
+    command still ends with 130 and one line, and gives the caller its handlers back."""
+    import signal
+
+    import dgseg.solve
+
+    def run_case(*args, **kwargs):
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except KeyboardInterrupt:
+            raise RuntimeError("Failed in nopython mode pipeline") from None
+
+    monkeypatch.setattr(dgseg.solve, "run_case", run_case)
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    good = Path(__file__).parents[1] / "cases" / "fig2a-homogeneous-simple-shear.toml"
+    assert main(["run", str(good), "-o", str(tmp_path), "--quiet"]) == 130
+    err = capsys.readouterr().err
+    assert err.splitlines() == ["dgseg: interrupted; outputs so far are kept"]
+    assert {s: signal.getsignal(s) for s in before} == before
+
+
+def test_integrate_turns_an_error_after_a_signal_into_the_stop():
+    """The first step compiles the kernels: an error raised there after a SIGTERM is the stop."""
+    import signal
+
+    import numpy as np
+
+    from dgseg import interrupt
+    from dgseg.dg.timestepping import integrate
+
+    def rhs(U):
+        try:
+            signal.raise_signal(signal.SIGTERM)
+        except KeyboardInterrupt:
+            raise ValueError("wrapped by a compiler") from None
+        return np.zeros_like(U), 0.0
+
+    restore = interrupt.install()
+    try:
+        with pytest.raises(interrupt.Terminated):
+            integrate(np.zeros((2, 1)), 0.0, 1.0, 0.1, rhs, lambda U: 0, "euler")
+    finally:
+        restore()
