@@ -15,10 +15,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ..errors import RunStopped
 from . import neighbours, stepping, sync
 
 
-class BlowUp(RuntimeError):
+class BlowUp(RunStopped):
     """The integration went wrong (non-finite state, excessive overlap, escaped particle)."""
 
     def __init__(self, message: str, time: float, particle: int) -> None:
