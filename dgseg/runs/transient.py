@@ -16,7 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .. import __version__
+from .. import __version__, interrupt
 from ..case import Case
 from ..dg.callbacks import (
     BalanceCallback,
@@ -68,6 +68,7 @@ def run_transient(
     outdir = Path(outdir)
     paths = prepare_outdir(case.name, outdir, force, restart) if write else {}
     semi = build_semidiscretisation(case)
+    interrupt.check()  # set-up can take a while (tables, kernels): stop before the first write
     U0 = project_initial(semi, initial_profile(case))
     t0 = 0.0
     summary = new_summary(case.to_dict(), status="running", dofs=semi.ndofs, dt=None)
@@ -151,8 +152,11 @@ def run_transient(
         status = "interrupted"
         raise
     except Exception as e:  # e.g. a full disk: say so in the JSON, keep what was saved
-        status = "failed"
-        summary["message"] = f"{type(e).__name__}: {e}"
+        if interrupt.pending() is not None:  # a library turned the stop into its own error
+            status = "interrupted"
+        else:
+            status = "failed"
+            summary["message"] = f"{type(e).__name__}: {e}"
         raise
     finally:
         st = final or last_saved.get("s")
