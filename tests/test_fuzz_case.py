@@ -41,19 +41,27 @@ def apply(doc, dotted, value):
         node[parts[-1]] = value
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.lists(st.tuples(keys, scalars), min_size=1, max_size=4))
-def test_parser_never_crashes(changes):
+def validate_or_one_line_error(base: dict, changes) -> dgseg.Case | None:
+    """The case ``base`` with ``changes`` applied, validated; None after checking that the
+    refusal is one CaseError line naming a key (``key = value: ...``)."""
     import copy
 
-    doc = copy.deepcopy(SECTION)
+    doc = copy.deepcopy(base)
     for k, v in changes:
         apply(doc, k, v)
     try:
-        case = dgseg.Case.from_dict(doc)
+        return dgseg.Case.from_dict(doc)
     except dgseg.CaseError as e:
         msg = str(e)
         assert "\n" not in msg and " = " in msg
+        return None
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(keys, scalars), min_size=1, max_size=4))
+def test_parser_never_crashes(changes):
+    case = validate_or_one_line_error(SECTION, changes)
+    if case is None:
         return
     assert case.name and case.to_dict()["kind"] in ("dg", "exact", "dpm", "sweep")
 
@@ -94,16 +102,8 @@ particle_values = st.one_of(
 def test_particle_cases_validate_or_name_a_key(changes):
     """``kind = "dpm"`` / ``"sweep"`` documents go through the same engine: a valid case has
     every [dpm] key resolved, anything else is one CaseError line."""
-    import copy
-
-    doc = copy.deepcopy(DPM_BASE)
-    for k, v in changes:
-        apply(doc, k, v)
-    try:
-        case = dgseg.Case.from_dict(doc)
-    except dgseg.CaseError as e:
-        msg = str(e)
-        assert "\n" not in msg and " = " in msg
+    case = validate_or_one_line_error(DPM_BASE, changes)
+    if case is None:
         return
     assert case.kind in ("dpm", "sweep")
     assert set(case.data["dpm"]) >= set(DPM_KEYS) - {"size_ratio", "density_ratio"}
