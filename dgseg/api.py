@@ -19,7 +19,7 @@ from typing import Any
 from .case import Case
 from .errors import CaseError
 from .figures import plot_case
-from .io.outputs import Result
+from .io.outputs import Result, output_paths
 from .runs.exact import run_exact
 from .runs.steady import run_steady
 from .runs.transient import run_transient
@@ -75,12 +75,15 @@ def run_case(
         from .dpm import run_dpm_case
 
         doc = case.data["_input"]
-        return Result(run_dpm_case(doc, outdir, force=force, quiet=quiet))
+        summary = run_dpm_case(doc, outdir, force=force, quiet=quiet)
+        return Result(summary, output_paths(case.name, outdir, ("xdmf", "h5", "json", "png")))
     if case.kind == "sweep":
         from .dpm import run_sweep_case
 
         doc = case.data["_input"]
-        return Result(run_sweep_case(doc, outdir, force=force, quiet=quiet, scheduler=scheduler))
+        summary = run_sweep_case(doc, outdir, force=force, quiet=quiet, scheduler=scheduler)
+        paths = output_paths(case.name, outdir, ("json", "png")) | {"points": outdir / case.name}
+        return Result(summary, paths)
     return run(case, outdir, force=force, quiet=quiet, restart=restart)
 
 

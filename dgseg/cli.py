@@ -96,17 +96,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .case import Case
     case = Case.from_toml(args.case)
     outdir = Path(args.outdir)
-    summary = run_case(
+    result = run_case(
         case,
         outdir,
         force=args.force,
         quiet=args.quiet,
         restart=args.restart,
         scheduler=args.scheduler,
-    ).summary
+    )
     if not args.quiet:
-        print(f"dgseg: {case.name}: " + _summary_line(summary))
-        print(f"dgseg: wrote {outdir / case.name}.{{xdmf,h5,json}}")
+        print(f"dgseg: {case.name}: " + _summary_line(result.summary))
+        wrote = [str(p) for p in result.paths.values() if p.exists()]
+        print("dgseg: wrote " + ", ".join(wrote))
     if "plot" in case.data and not args.no_plot:
         return cmd_plot(args)
     return 0
