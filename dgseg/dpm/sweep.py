@@ -221,23 +221,25 @@ def run_sweep_case(
             for fut in futures:
                 fut.cancel()
         finally:
+            # the final summary first: closing a cluster can take longer than the grace a
+            # stopped run gets before the watchdog ends it (dgseg.interrupt)
+            summary = write_summary(
+                name, sw, d, done, summary_path, png_path, complete=len(done) == len(points)
+            )
+            summary["interrupted"] = interrupted is not None
+            summary["status"] = (
+                "interrupted"
+                if interrupted is not None
+                else "completed"
+                if summary["complete"]
+                else "failed"
+            )
+            summary["failed"] = {point_name(s, r): msg for (s, r), msg in failed.items()}
+            summary["wall_time_this_run"] = time.perf_counter() - wall0
+            output.write_json(summary_path, summary)
             client.close()
             if cluster is not None:
                 cluster.close()
-    summary = write_summary(
-        name, sw, d, done, summary_path, png_path, complete=len(done) == len(points)
-    )
-    summary["interrupted"] = interrupted is not None
-    summary["status"] = (
-        "interrupted"
-        if interrupted is not None
-        else "completed"
-        if summary["complete"]
-        else "failed"
-    )
-    summary["failed"] = {point_name(s, r): msg for (s, r), msg in failed.items()}
-    summary["wall_time_this_run"] = time.perf_counter() - wall0
-    output.write_json(summary_path, summary)
     if not quiet:
         f = summary["fit"]
         print(
