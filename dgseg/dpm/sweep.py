@@ -20,7 +20,7 @@ import numpy as np
 
 from .. import interrupt
 from ..errors import CaseError
-from ..io.outputs import output_paths
+from ..io.outputs import new_summary, output_paths
 from ..io.xdmf import atomic_write_bytes
 from . import output, plots
 from .params import validate_sweep
@@ -275,18 +275,18 @@ def write_summary(name, sw, d, done, summary_path, png_path, *, complete: bool) 
         title=f"{name}: box {L:g}x{W:g}x{H:g}, t = {d['end']:g}, "
         f"{int(np.isfinite(D).sum())}/{D.size} points",
     )
-    summary = {
-        "name": name,
-        "kind": "sweep",
-        "complete": complete,
-        "case": {"name": name, "kind": "sweep", "sweep": sw, "dpm": d},
-        "size_ratios": s_vals,
-        "density_ratios": r_vals,
-        "D_com": D.tolist(),
-        "D_com_error": E.tolist(),
-        "steady": steady.tolist(),
-        "fit": fit,
-        "points": {
+    summary = new_summary(
+        {"name": name, "kind": "sweep", "sweep": sw, "dpm": d},
+        name=name,
+        kind="sweep",
+        complete=complete,
+        size_ratios=s_vals,
+        density_ratios=r_vals,
+        D_com=D.tolist(),
+        D_com_error=E.tolist(),
+        steady=steady.tolist(),
+        fit=fit,
+        points={
             point_name(s, r): {
                 "D_com": res.get("D_com"),
                 "D_com_error": res.get("D_com_error"),
@@ -297,6 +297,6 @@ def write_summary(name, sw, d, done, summary_path, png_path, *, complete: bool) 
             }
             for (s, r), res in sorted(done.items())
         },
-    }
+    )
     output.write_json(summary_path, summary)
     return summary
