@@ -107,30 +107,55 @@ def machine(threads: int | None = None) -> dict:
     )
     if threads is not None:
         info["cores_used"] = threads
-    info["git_commit"] = _git_commit()
     return info
 
 
-def _git_commit() -> str | None:
-    """The commit the benchmark ran on (with ``+dirty`` if the tree had changes), if known."""
+def record(argv: list[str] | None = None, threads: int | None = None) -> dict:
+    """``{"provenance": ..., "machine": ...}`` to merge into a benchmark's JSON (every one does).
+
+    What a results file needs to be checked against the code: commit, command, date, machine.
+
+    ``commit`` is ``git rev-parse HEAD`` of this checkout; ``dirty`` says whether ``dgseg/`` or
+    ``benchmarks/`` had uncommitted changes (then the numbers belong to no commit exactly);
+    ``command`` is the command line that reruns the benchmark from the repository root (``argv``
+    defaults to ``sys.argv[1:]``); ``machine`` is :func:`machine`.
+    """
+    import shlex
+
+    script = pathlib.Path(sys.argv[0]).resolve()
+    try:
+        script_s = str(script.relative_to(ROOT))
+    except ValueError:
+        script_s = sys.argv[0]
+    args = sys.argv[1:] if argv is None else list(argv)
+    commit, dirty = _git_state()
+    return {
+        "provenance": {
+            "commit": commit,
+            "dirty": dirty,
+            "command": shlex.join(["python", script_s, *args]),
+            "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        },
+        "machine": machine(threads),
+    }
+
+
+def _git_state() -> tuple[str | None, bool | None]:
+    """(``git rev-parse HEAD``, uncommitted changes to dgseg/ or benchmarks/), None if unknown."""
     import subprocess
 
+    def git(*a: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(ROOT), *a], capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+
     try:
-        rev = subprocess.run(
-            ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-        ).stdout.strip()
+        rev = git("rev-parse", "HEAD")
+        # results files are written into benchmarks/results: they are not code
+        changed = git("status", "--porcelain", "--", "dgseg", "benchmarks", ":!benchmarks/results")
     except (OSError, subprocess.SubprocessError):
-        return None
-    return (rev + ("+dirty" if dirty else "")) or None
+        return None, None
+    return rev or None, bool(changed)
 
 
 def write_json(

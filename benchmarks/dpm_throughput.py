@@ -10,7 +10,8 @@ For each row the chute is built (rough base, fill) and run until the flow has de
 on 2 threads (a team of threads, ``stepping.advance_team``), interleaved so that both see the
 same machine. The table gives the median rate per thread count and the median over rounds of
 the 2-thread / 1-thread ratio of one round (the host is shared: single runs vary by 1.5x).
-Writes benchmarks/results/dpm_throughput{,_scaling,_nosort,_quick}.{json,png}.
+Writes benchmarks/results/dpm_throughput{,_scaling,_nosort,_busy,_quick}.{json,png} (``--name`` sets
+another stem, for a second run).
 """
 
 from __future__ import annotations
@@ -24,11 +25,11 @@ import subprocess
 import sys
 import time
 
+import _common as C  # noqa: I001  (puts this checkout first on sys.path)
 import numba
 import numpy as np
 
 HERE = pathlib.Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
 
 from dgseg.dpm.chute import Mixture, build_chute, make_base  # noqa: E402
 from dgseg.dpm.system import Contact  # noqa: E402
@@ -120,6 +121,9 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--busy", action="store_true", help="paper box, s = 1, with a busy process beside it"
     )
+    ap.add_argument(
+        "--name", default=None, help="file stem in OUT (default dpm_throughput[_VARIANT])"
+    )
     args = ap.parse_args(argv)
     if args.quick:
         boxes, develop, steps, ratios, reps = [(8.0, 4.0, 6.0)], 1.0, 2000, (1.0, 1.4), 1
@@ -185,12 +189,13 @@ def main(argv=None) -> int:
         },
         "numba_threading_layer": numba.threading_layer(),
         "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
+        **C.record(argv),
         "reference": "LAMMPS granular hooke + linear_history, same box: about 8.5-10 M "
         "particle-steps/s on one core (issue 6); not run here",
     }
     args.out.mkdir(parents=True, exist_ok=True)
     variant = next((k for k in ("quick", "busy", "scaling", "no_sort") if getattr(args, k)), None)
-    stem = "dpm_throughput" + (f"_{variant.replace('_', '')}" if variant else "")
+    stem = args.name or "dpm_throughput" + (f"_{variant.replace('_', '')}" if variant else "")
     (args.out / f"{stem}.json").write_text(json.dumps(result, indent=2) + "\n")
     import matplotlib
 

@@ -23,6 +23,7 @@ import json
 import time
 from pathlib import Path
 
+import _common as C  # noqa: I001  (puts this checkout first on sys.path)
 import h5py
 import numpy as np
 
@@ -71,7 +72,7 @@ def steady_time(case, outdir: Path) -> dict:
     }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--outdir", default="benchmarks/results/fig2")
     ap.add_argument("--figdir", default=None, help="where the PNGs go (default: OUTDIR)")
@@ -79,10 +80,17 @@ def main() -> None:
         "--cases", nargs="*", default=["fig2e-homogeneous-bagnold", "fig2g-graded-bagnold"]
     )
     ap.add_argument("--rerun", action="store_true", help="redo the transient runs")
-    args = ap.parse_args()
+    ap.add_argument(
+        "--json",
+        default=None,
+        help="where the measurements go (default OUTDIR/fig2_bagnold.json)",
+    )
+    args = ap.parse_args(argv)
     outdir = Path(args.outdir)
     figdir = Path(args.figdir) if args.figdir else outdir
-    report: dict = {}
+    report: dict = C.record(argv)
+    json_path = Path(args.json) if args.json else outdir / "fig2_bagnold.json"
+    json_path.parent.mkdir(parents=True, exist_ok=True)
     for name in args.cases:
         case = dgseg.Case.from_toml(ROOT / "cases" / f"{name}.toml")
         paths = output_paths(case.name, outdir)
@@ -133,10 +141,14 @@ def main() -> None:
             }
             print(f"{name}: steady ({mesh}) {entry[f'steady_{mesh}']}", flush=True)
         report[name] = entry
-        (outdir / "fig2_bagnold.json").write_text(json.dumps(report, indent=2))
+        json_path.write_text(json.dumps(report, indent=2))
     print(
         json.dumps(
-            {k: {kk: vv for kk, vv in v.items() if kk != "transient"} for k, v in report.items()},
+            {
+                k: {kk: vv for kk, vv in v.items() if kk != "transient"}
+                for k, v in report.items()
+                if k in args.cases
+            },
             indent=1,
         )
     )

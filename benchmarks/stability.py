@@ -30,6 +30,7 @@ import sys
 import time
 from pathlib import Path
 
+import _common as C  # noqa: I001  (puts this checkout first on sys.path)
 import numpy as np
 
 import dgseg
@@ -200,12 +201,10 @@ def main(argv=None) -> int:
         print("stop " + r["label"] + "  " + r["message"])
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    from dgseg.io.outputs import machine_info
-
     out.write_text(
         json.dumps(
             {
-                "machine": machine_info(),
+                **C.record(argv),
                 "quick": args.quick,
                 "worst": worst,
                 "green": len(rows) - len(bad),

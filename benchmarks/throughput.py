@@ -384,7 +384,7 @@ def main(argv=None) -> int:
         "benchmark": "throughput",
         "description": "PID = wall seconds per DOF per RHS; parts per DOF per call",
         "quick": args.quick,
-        "machine": C.machine(threads=1),
+        **C.record(argv, threads=1),
         "settings": {"sizes": sizes, "orders": orders, "timing": "median of repeats"},
         "rows": rows,
         "speedups": speedups,

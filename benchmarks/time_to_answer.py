@@ -174,7 +174,7 @@ def main(argv=None) -> int:
         "benchmark": "time_to_answer",
         "description": f"figure 2(a), {mesh}, p = {case.solver.order}, fill to steady state",
         "quick": args.quick,
-        "machine": C.machine(threads=1),
+        **C.record(argv, threads=1),
         "case": case.to_dict(),
         "steady_tol": tol,
         "steady_mode_available": has_steady,

@@ -24,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+import _common as C  # noqa: I001  (puts this checkout first on sys.path)
 import numpy as np
 
 from dgseg.exact import column_solution
@@ -162,9 +163,7 @@ def main(argv=None) -> int:
                 f"  p={r['p']} L1={[f'{e:.2e}' for e in r['l1']]} "
                 f"orders={[f'{o:.2f}' for o in r['orders']]}"
             )
-    from dgseg.io.outputs import machine_info
-
-    out["machine"] = machine_info()
+    out.update(C.record(argv))
     outdir = RESULTS if args.outdir is None else Path(args.outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     name = "verification_quick.json" if args.quick else "verification.json"

@@ -321,7 +321,7 @@ def main(argv=None) -> int:
         "benchmark": "work_precision",
         "description": "L1 error against CPU time of the run (one thread), numba kernels",
         "quick": args.quick,
-        "machine": C.machine(threads=1),
+        **C.record(argv, threads=1),
         "targets": list(TARGETS),
         "problems": {
             "smooth": {
