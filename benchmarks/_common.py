@@ -151,8 +151,16 @@ def _git_state() -> tuple[str | None, bool | None]:
 
     try:
         rev = git("rev-parse", "HEAD")
-        # results files are written into benchmarks/results: they are not code
-        changed = git("status", "--porcelain", "--", "dgseg", "benchmarks", ":!benchmarks/results")
+        # tracked files only, and not the results files the benchmarks write themselves
+        changed = git(
+            "status",
+            "--porcelain",
+            "--untracked-files=no",
+            "--",
+            "dgseg",
+            "benchmarks",
+            ":!benchmarks/results",
+        )
     except (OSError, subprocess.SubprocessError):
         return None, None
     return rev or None, bool(changed)
