@@ -30,6 +30,8 @@ import numba  # noqa: E402
 import numpy as np  # noqa: E402
 
 MIN_REPEATS = 3
+# when the benchmark started (this module is imported first): record() gives the run's wall time
+_STARTED = time.perf_counter()
 
 
 def set_threads(n: int) -> int:
@@ -118,7 +120,8 @@ def record(argv: list[str] | None = None, threads: int | None = None) -> dict:
     ``commit`` is ``git rev-parse HEAD`` of this checkout; ``dirty`` says whether ``dgseg/`` or
     ``benchmarks/`` had uncommitted changes (then the numbers belong to no commit exactly);
     ``command`` is the command line that reruns the benchmark from the repository root (``argv``
-    defaults to ``sys.argv[1:]``); ``machine`` is :func:`machine`.
+    defaults to ``sys.argv[1:]``); ``wall_s`` the seconds since the benchmark started (since this
+    module was imported); ``machine`` is :func:`machine`.
     """
     import shlex
 
@@ -135,6 +138,7 @@ def record(argv: list[str] | None = None, threads: int | None = None) -> dict:
             "dirty": dirty,
             "command": shlex.join(["python", script_s, *args]),
             "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "wall_s": time.perf_counter() - _STARTED,
         },
         "machine": machine(threads),
     }

@@ -117,6 +117,7 @@ def main(argv: list[str] | None = None) -> None:
                     "status",
                     "wall_time",
                     "steps",
+                    "rhs_evaluations",
                     "final_time",
                     "steady",
                     "steady_rate",

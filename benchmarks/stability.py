@@ -11,7 +11,7 @@ infinite slope at the surface), and CFL numbers up to the documented limit (1) a
 
 Each row checks: no NaN/Inf; 0 <= phi <= 1 to round-off (1e-13) at every check point; the
 species-1 balance closed to 1e-12 relative; for the column, the L1 error against the exact
-solution at t = 0.6 x (time to full segregation: both shocks in flight) below 2.5 h (each
+solution at t = 0.6 x (time to full segregation: both shocks in flight) below 1.5 h (each
 shock smeared over about one element costs about h x jump); above the stable CFL: stable as
 above, or stopped with a clear message.
 

@@ -1,0 +1,812 @@
+"""Every number the README and docs/ quote, checked against the results file behind it.
+
+    python benchmarks/check_claims.py            # exit 1 and one line per claim that fails
+    python benchmarks/check_claims.py --tables   # print the tables the docs quote, from the JSON
+
+A claim is a piece of text as it is printed in a document, with ``{}`` where each number goes,
+and for each number the results file in ``benchmarks/results/``, the place in its JSON and the
+format. The claim holds when the text, with the numbers formatted from the JSON, appears in the
+document (runs of white space count as one space, so line breaks do not matter). Whole table
+rows are claims too (``TABLES``): the row is rebuilt from the JSON and must appear as printed.
+Every timing in the README outside its Layout section (a number followed by s, ms, min, ...)
+must lie inside a claim that holds, so a new timing cannot be added without a results file.
+
+JSON paths: keys separated by dots, ``[3]`` an index, ``[key=value,key2=value2]`` the first
+element of a list whose keys print as those values; or a function of the loaded JSON for
+derived numbers (a range over rows, a sum).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+
+
+@dataclass(frozen=True)
+class Value:
+    """One number of a claim: ``fmt.format(value at path in results)`` (or ``fmt(value)``).
+
+    ``results`` is a file name in ``benchmarks/results/``, or ``git:COMMIT:PATH`` for a results
+    file as it was at an earlier commit (a measurement the docs quote as history), or a tuple of
+    them; then ``path`` is a function of the list of their JSON.
+    """
+
+    results: str | tuple[str, ...]
+    path: str | Callable[[dict], object]
+    fmt: str | Callable[[object], str]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """``text`` with ``{}`` per value; ``quoted``: someone else's figure, no results file."""
+
+    doc: str
+    text: str
+    values: tuple[Value, ...] = ()
+    quoted: bool = False
+
+
+def C(doc: str, text: str, *values: Value) -> Claim:
+    return Claim(doc, text, values)
+
+
+def Q(doc: str, text: str) -> Claim:
+    """A figure quoted from elsewhere (a reference code, the issue): it must be printed as such."""
+    return Claim(doc, text, (), quoted=True)
+
+
+def V(
+    results: str | tuple[str, ...], path: str | Callable[[dict], object], fmt: str | Callable
+) -> Value:
+    return Value(results, path, fmt)
+
+
+def e1(x: float) -> str:
+    """``4.6e-8`` (one decimal, no zero-padded exponent), as the README prints it."""
+    m, e = f"{x:.1e}".split("e")
+    return f"{m}e{int(e)}"
+
+
+def e0(x: float) -> str:
+    """``5e-8``."""
+    m, e = f"{x:.0e}".split("e")
+    return f"{m}e{int(e)}"
+
+
+_TOKEN = re.compile(r"([^.\[\]]+)|\[([^\]]+)\]")
+
+
+def lookup(data: object, path: str | Callable[[dict], object]) -> object:
+    """The value at ``path`` (see the module docstring) in ``data``."""
+    if callable(path):
+        return path(data)
+    for key, sel in _TOKEN.findall(path):
+        if key:
+            data = data[key]
+        elif "=" in sel:
+            want = dict(kv.split("=", 1) for kv in sel.split(","))
+            data = next(e for e in data if all(str(e.get(k)) == v for k, v in want.items()))
+        else:
+            data = data[int(sel)]
+    return data
+
+
+# ---- derived numbers -----------------------------------------------------------------------
+
+
+def tta(label: str, key: str) -> Callable[[dict], object]:
+    """A row of time_to_answer.json by its label."""
+    return lambda d: next(r for r in d["rows"] if r["label"] == label)[key]
+
+
+def pid_range(lo: bool, dofs=(1e4, 1e5)) -> Callable[[dict], float]:
+    """Min (max) wall PID of the numba RHS on one thread, p = 1..3, both scenes, at ``dofs``."""
+
+    def f(d: dict) -> float:
+        vals = [
+            r["pid"]
+            for r in d["rows"]
+            if r["backend"] == "numba"
+            and r["threads"] == 1
+            and r["p"] >= 1
+            and any(abs(r["ndofs"] / n - 1) < 0.1 for n in dofs)
+        ]
+        return min(vals) if lo else max(vals)
+
+    return f
+
+
+def rss(lo: bool) -> Callable[[dict], float]:
+    return lambda d: (min if lo else max)(r["peak_rss_mb"] for r in d["peak_rss"])
+
+
+def dpm_rate(s: float, th: str, box: float = 20.0) -> Callable[[dict], float]:
+    """Median M particle-steps/s of the row with size ratio s (box length ``box``)."""
+    return lambda d: (
+        next(r for r in d["rows"] if r["size_ratio"] == s and r["box"][0] == box)["rates"][th] / 1e6
+    )
+
+
+def dpm_speedup(s: float, box: float = 20.0) -> Callable[[dict], float]:
+    return lambda d: next(r for r in d["rows"] if r["size_ratio"] == s and r["box"][0] == box)[
+        "speedup"
+    ]
+
+
+def pid_range_text(d: dict) -> str:
+    """``0.7-1.9e-8``: both ends in the upper end's power of ten."""
+    lo, hi = pid_range(True)(d), pid_range(False)(d)
+    e = int(f"{hi:.1e}".split("e")[1])
+    return f"{lo / 10**e:.1f}-{hi / 10**e:.1f}e{e}"
+
+
+def min_of(f: Callable[[dict], float]) -> Callable[[list[dict]], float]:
+    """The smallest ``f`` over several results files (``Value.results`` a tuple)."""
+    return lambda ds: min(f(d) for d in ds)
+
+
+def max_of(f: Callable[[dict], float]) -> Callable[[list[dict]], float]:
+    return lambda ds: max(f(d) for d in ds)
+
+
+def stability_total_wall(d: dict) -> float:
+    return sum(r["wall"] for r in d["rows"])
+
+
+def stability_stopped(d: dict) -> int:
+    return sum(r["outcome"] == "stopped" for r in d["rows"])
+
+
+def max_section_psi_error(d: dict) -> float:
+    return max(r[f"psi{i}_error_h"] for r in d["section"] for i in (1, 2, 3))
+
+
+def max_section_xs_error(d: dict) -> float:
+    return max(r["x_s_error_hx"] for r in d["section"])
+
+
+def max_column_shock_error(d: dict) -> float:
+    return max(r["max_shock_error_h"] for r in d["column_shocks"])
+
+
+def smooth_last_order(p: int) -> Callable[[dict], float]:
+    return lambda d: next(r for r in d["smooth"] if r["p"] == p)["orders"][-1]
+
+
+# ---- tables --------------------------------------------------------------------------------
+
+
+def stability_table(d: dict) -> list[str]:
+    """README's stability table: one row per scene, flux, order and CFL class."""
+
+    def group(r: dict) -> tuple:
+        c = r["case"]
+        flow = c["flow"]
+        flux = "S=0" if "S0" in flow else ("bagnold" if flow.get("shear_rate") else "const")
+        return (c["scene"], flux, c["solver"]["order"], c["solver"]["cfl"] > 1)
+
+    groups: dict[tuple, list[dict]] = {}
+    for r in d["rows"]:
+        groups.setdefault(group(r), []).append(r)
+    rows = []
+    for key in sorted(groups, key=lambda k: (k[0], k[1], k[2], k[3])):
+        g = groups[key]
+        scene, flux, p, above = key
+        rows.append(
+            f"| {scene} | {flux} | {p} | {'above' if above else '<=1'} | {len(g)} "
+            f"| {sum(r['ok'] for r in g)} | {sum(r['outcome'] == 'stopped' for r in g)} "
+            f"| {max(r.get('mass_balance', 0.0) for r in g):.1e} "
+            f"| {max(r.get('l1_error', 0.0) / r.get('l1_bound', 1.0) for r in g):.2f} |"
+        )
+    return rows
+
+
+def time_to_answer_table(d: dict) -> list[str]:
+    """docs/performance.md's time-to-answer table."""
+    names = {
+        "numpy": "numpy backend",
+        "numba": "numba kernels",
+        "tvb/numpy": "numpy backend",
+        "tvb/numba": "numba kernels",
+        "steady-mode/numpy": "steady mode (x-marching), numpy",
+        "steady-mode/numba": "steady mode (x-marching), numba limiters",
+    }
+    out = []
+    for r in d["rows"]:
+        steady = r["mode"] == "steady"
+        rhs = f"{r['rhs_evaluations']} (x-step RHS)" if steady else f"{r['rhs_evaluations']}"
+        t = "-" if steady else f"{r['final_time']:.2f}"
+        out.append(
+            f"| {names.get(r['label'], r['label'])} | {r['limiter']} "
+            f"| {r['cpu_with_setup']:.1f} ({r['wall']:.1f}) | {rhs} | {r['steps']} | {t} "
+            f"| {r['l1_error']:.2e} | {r['cpu_speedup_vs_numpy']:.1f}x |"
+        )
+    return out
+
+
+def throughput_table(d: dict) -> list[str]:
+    """docs/performance.md's PID table: wall (CPU) per scene and order, numba, one thread."""
+    out = []
+    for scene in ("z", "xz"):
+        for p in range(4):
+            cells = []
+            for n in (1e3, 1e4, 1e5, 1e6):
+                r = next(
+                    r
+                    for r in d["rows"]
+                    if r["scene"] == scene
+                    and r["p"] == p
+                    and r["backend"] == "numba"
+                    and r["threads"] == 1
+                    and abs(r["ndofs"] / n - 1) < 0.1
+                )
+                cells.append(f"{r['pid']:.1e} ({r['pid_cpu']:.1e})")
+            ref = [
+                r
+                for r in d["rows"]
+                if r["scene"] == scene
+                and r["p"] == p
+                and r["backend"] == "numpy"
+                and abs(r["ndofs"] / 1e5 - 1) < 0.1
+            ]
+            cells.append(f"{ref[0]['pid']:.1e} ({ref[0]['pid_cpu']:.1e})" if ref else "-")
+            out.append(f"| {scene} | {p} | " + " | ".join(cells) + " |")
+    return out
+
+
+def _thr_row(d: dict, scene: str, p: int, n: float, backend: str, threads: int = 1) -> dict | None:
+    return next(
+        (
+            r
+            for r in d["rows"]
+            if r["scene"] == scene
+            and r["p"] == p
+            and r["backend"] == backend
+            and r["threads"] == threads
+            and abs(r["ndofs"] / n - 1) < 0.1
+        ),
+        None,
+    )
+
+
+def parts_table(d: dict) -> list[str]:
+    """docs/performance.md's time per part at about 1e5 DOFs, CPU s per DOF per call."""
+    out = []
+    for scene in ("z", "xz"):
+        for p in range(4):
+            r, q = _thr_row(d, scene, p, 1e5, "numba"), _thr_row(d, scene, p, 1e5, "numpy")
+            venkat = (
+                f"{r['pid_venkat_cpu']:.1e} ({q['pid_venkat_cpu']:.1e})"
+                if "pid_venkat_cpu" in r
+                else "-"
+            )
+            out.append(
+                f"| {scene} | {p} | {r['ndofs']} | {r['pid_volume_cpu']:.1e} "
+                f"| {r['pid_faces_cpu']:.1e} | {r['pid_cpu']:.1e} "
+                f"| {r['pid_limiter_cpu']:.1e} ({q['pid_limiter_cpu']:.1e}) | {venkat} "
+                f"| {r['pid_stage_cpu']:.1e} | {r['pid_step_cpu']:.1e} | {q['pid_step_cpu']:.1e} "
+                f"| {q['pid_step_cpu'] / r['pid_step_cpu']:.1f}x |"
+            )
+    return out
+
+
+def threads_table(d: dict) -> list[str]:
+    """docs/performance.md's PID of the RHS, wall, one thread / two threads."""
+    out = []
+    for scene in ("z", "xz"):
+        for p in range(4):
+            cells = [
+                f"{_thr_row(d, scene, p, n, 'numba', 1)['pid']:.1e} / "
+                f"{_thr_row(d, scene, p, n, 'numba', 2)['pid']:.1e}"
+                for n in (1e4, 1e5, 1e6)
+            ]
+            out.append(f"| {scene} | {p} | " + " | ".join(cells) + " |")
+    return out
+
+
+def orders_table(d: dict) -> list[str]:
+    """docs/performance.md's observed orders: min .. max over successive meshes (fitted)."""
+    out = []
+    for prob, label in (("smooth", "smooth"), ("shocks", "shocks"), ("xz", "xz")):
+        res = d["results"][prob]
+        nz = [run["nz"] for runs in res["runs"].values() for run in runs]
+        cells = []
+        for p in ("0", "1", "2", "3"):
+            o = [x for x in res["observed_orders"][p] if x is not None]
+            cells.append(f"{min(o):.2f} .. {max(o):.2f} ({res['fitted_orders'][p]:.2f})")
+        out.append(f"| {label}, nz {min(nz)}..{max(nz)} | " + " | ".join(cells) + " |")
+    return out
+
+
+def cheapest_table(d: dict) -> list[str]:
+    """docs/performance.md's cheapest measured (p, h) per error level."""
+
+    def t(x: float) -> str:
+        return f"{x * 1e3:.2g} ms" if x < 0.1 else f"{x:.2g} s"
+
+    out = []
+    for prob in ("smooth", "shocks", "xz"):
+        cells = []
+        for lvl in ("1e-02", "1e-03", "1e-04"):
+            c = d["results"][prob]["cheapest"][lvl]
+            cells.append(
+                "not reached"
+                if c is None
+                else f"p = {c['p']}, nz = {c['nz']} ({e1(c['error'])}, {t(c['cpu'])})"
+            )
+        out.append(f"| {prob} | " + " | ".join(cells) + " |")
+    return out
+
+
+def routes_table(d: dict) -> list[str]:
+    """docs/steady.md's table of the two routes to a steady state."""
+    out = []
+    for name, label in (
+        ("fig2a-homogeneous-simple-shear", "2(a)"),
+        ("fig2e-homogeneous-bagnold", "2(e)"),
+    ):
+        e = d[name]
+        t = e["transient"]
+        g, m, u = e["steady_graded"], e["steady_mapped"], e["steady_uniform"]
+        dg, dm, du = (r["l1_difference_to_transient"] for r in (g, m, u))
+        out.append(
+            f"| {label} | {t['wall_time']:.1f} s, {t['steps']}, t = {t['final_time']:.2f} "
+            f"| {g['wall_time']:.2f} s, {g['steps']} x-steps, L1 {dg:.2g} "
+            f"| {m['wall_time']:.1f} s, {m['steps']}, {dm:.2g} "
+            f"| {u['wall_time']:.2f} s, {u['steps']}, {du:.2g} |"
+        )
+    return out
+
+
+def dpm_table(files: dict[str, dict]) -> list[str]:
+    """docs/dpm.md's throughput table, from the two runs of the paper box and the variants."""
+    out = []
+    for name, label in (
+        ("dpm_throughput.json", "run 1"),
+        ("dpm_throughput_run2.json", "run 2"),
+        ("dpm_throughput_nosort.json", "never renumbered"),
+        ("dpm_throughput_scaling.json", "`--scaling`"),
+    ):
+        for r in files[name]["rows"]:
+            sp = r["speedup_rounds"]
+            box = " x ".join(f"{v:g}" for v in r["box"])
+            out.append(
+                f"| {box} ({label}) | {r['size_ratio']:.1f} | {r['n_flowing']} "
+                f"| {r['rates']['1'] / 1e6:.1f} | {r['rates']['2'] / 1e6:.1f} "
+                f"| {r['speedup']:.2f} ({min(sp):.2f}-{max(sp):.2f}) |"
+            )
+    return out
+
+
+# (document, results files, row builder): every row the builder makes must be in the document
+TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
+    ("README.md", ("stability.json",), stability_table),
+    ("docs/performance.md", ("time_to_answer.json",), time_to_answer_table),
+    ("docs/performance.md", ("throughput.json",), throughput_table),
+    ("docs/performance.md", ("throughput.json",), parts_table),
+    ("docs/performance.md", ("throughput.json",), threads_table),
+    ("docs/performance.md", ("work_precision.json",), orders_table),
+    ("docs/performance.md", ("work_precision.json",), cheapest_table),
+    ("docs/steady.md", ("fig2_routes.json",), routes_table),
+    (
+        "docs/dpm.md",
+        (
+            "dpm_throughput.json",
+            "dpm_throughput_run2.json",
+            "dpm_throughput_nosort.json",
+            "dpm_throughput_scaling.json",
+        ),
+        lambda *ds: dpm_table(
+            dict(
+                zip(
+                    (
+                        "dpm_throughput.json",
+                        "dpm_throughput_run2.json",
+                        "dpm_throughput_nosort.json",
+                        "dpm_throughput_scaling.json",
+                    ),
+                    ds,
+                    strict=True,
+                )
+            )
+        ),
+    ),
+]
+
+BOTH = ("dpm_throughput.json", "dpm_throughput_run2.json")  # the two runs of the DEM benchmark
+DPM_IDLE = "git:1e638d4:benchmarks/results/dpm_throughput.json"
+DPM_18ED4BE = "git:18ed4be:benchmarks/results/dpm_throughput.json"
+NOSORT_18ED4BE = "git:18ed4be:benchmarks/results/dpm_throughput_nosort.json"
+BUSY = "dpm_throughput_busy.json"
+DPM_FILES = (
+    "dpm_throughput.json",
+    "dpm_throughput_run2.json",
+    "dpm_throughput_nosort.json",
+    "dpm_throughput_scaling.json",
+)
+SCALING = "dpm_throughput_scaling.json"
+DPM_DOC = "docs/dpm.md"
+PERF = "docs/performance.md"
+TTA = "time_to_answer.json"
+ROUTES = "fig2_routes.json"
+THR = "throughput.json"
+WP = "work_precision.json"
+VER = "verification.json"
+STAB = "stability.json"
+DPM1 = "dpm_throughput.json"
+DPM2 = "dpm_throughput_run2.json"
+README = "README.md"
+
+FIG2A = "fig2a-homogeneous-simple-shear"
+FIG2E = "fig2e-homogeneous-bagnold"
+
+CLAIMS: list[Claim] = [
+    # README, Quick start
+    C(
+        README,
+        "the steady state at t = {}: {} s on one core, {} right-hand sides",
+        V(ROUTES, f"{FIG2A}.transient.final_time", "{:.2f}"),
+        V(ROUTES, f"{FIG2A}.transient.wall_time", "{:.1f}"),
+        V(ROUTES, f"{FIG2A}.transient.rhs_evaluations", "{}"),
+    ),
+    # README, Results
+    C(
+        README,
+        "shocks within {} h of the exact heights in the column and within {} h (x_s within {} hx)",
+        V(VER, max_column_shock_error, "{:.3f}"),
+        V(VER, max_section_psi_error, "{:.2f}"),
+        V(VER, max_section_xs_error, "{:.2f}"),
+    ),
+    C(
+        README,
+        "({}, {}, {}, {} for p = 0..3 on the finest pair of meshes)",
+        *(V(VER, smooth_last_order(p), "{:.2f}") for p in range(4)),
+    ),
+    C(
+        README,
+        "balance closes to {} relative or better in every entry of the stability matrix",
+        V(STAB, "worst.mass_balance", "{:.1e}"),
+    ),
+    # README, Performance
+    C(
+        README,
+        "(PID) {} s at p = 1..3 for 1e4-1e5 DOFs in both scenes, at most {} s at 1e6 DOFs "
+        "(target {} s;",
+        V(THR, lambda d: pid_range_text(d), "{}"),
+        V(THR, "summary.worst_pid_p1_3_ge_1e4_dofs", e1),
+        V(THR, "summary.target_pid", e0),
+    ),
+    Q(README, "Trixi.jl quotes about 1e-7 s for 2-D Euler at p = 3"),
+    C(
+        README,
+        "Peak RSS for 1e6 DOFs: {}-{} MB ({} MB of it is the interpreter and libraries)",
+        V(THR, rss(True), "{:.0f}"),
+        V(THR, rss(False), "{:.0f}"),
+        V(THR, lambda d: min(r["rss_after_imports_mb"] for r in d["peak_rss"]), "{:.0f}"),
+    ),
+    C(
+        README,
+        "(t = {}, {} RHS): numpy backend {} s CPU, numba kernels {} s wall, the steady mode "
+        "(x-marching) {} s wall",
+        V(TTA, tta("numba", "final_time"), "{:.2f}"),
+        V(TTA, tta("numba", "rhs_evaluations"), "{}"),
+        V(TTA, tta("numpy", "cpu_with_setup"), "{:.1f}"),
+        V(TTA, tta("numba", "wall"), "{:.1f}"),
+        V(TTA, tta("steady-mode/numba", "wall"), "{:.1f}"),
+    ),
+    C(
+        README,
+        "figure 2(a) {} s for the transient run against {} s for the march, the two steady "
+        "states {} apart in L1; figure 2(e) {} s against {} s, {} apart",
+        V(ROUTES, f"{FIG2A}.transient.wall_time", "{:.1f}"),
+        V(ROUTES, f"{FIG2A}.steady_graded.wall_time", "{:.2f}"),
+        V(ROUTES, f"{FIG2A}.steady_graded.l1_difference_to_transient", e1),
+        V(ROUTES, f"{FIG2E}.transient.wall_time", "{:.1f}"),
+        V(ROUTES, f"{FIG2E}.steady_graded.wall_time", "{:.2f}"),
+        V(ROUTES, f"{FIG2E}.steady_graded.l1_difference_to_transient", e1),
+    ),
+    C(
+        README,
+        "smooth solutions p = {} for 1e-2 and p = {} for 1e-3, p = {} for 1e-4; with shocks "
+        "p = {} for 1e-2 and p = {} for 1e-3",
+        V(WP, "results.smooth.cheapest.1e-02.p", "{}"),
+        V(WP, "results.smooth.cheapest.1e-03.p", "{}"),
+        V(WP, "results.smooth.cheapest.1e-04.p", "{}"),
+        V(WP, "results.shocks.cheapest.1e-02.p", "{}"),
+        V(WP, "results.shocks.cheapest.1e-03.p", "{}"),
+    ),
+    C(
+        README,
+        "one core {}-{} M particle-steps/s at s = 1 (2000 flowing particles) and {}-{} M at "
+        "s = 1.4",
+        V(BOTH, min_of(dpm_rate(1.0, "1")), "{:.1f}"),
+        V(BOTH, max_of(dpm_rate(1.0, "1")), "{:.1f}"),
+        V(BOTH, min_of(dpm_rate(1.4, "1")), "{:.1f}"),
+        V(BOTH, max_of(dpm_rate(1.4, "1")), "{:.1f}"),
+    ),
+    Q(README, "against the 8.5-10 M the issue quotes for LAMMPS on this kind of machine"),
+    C(
+        README,
+        "Both cores (`threads = 2`): {}-{} M and {}-{} M, **{}-{}x and {}-{}x** over the two runs",
+        V(BOTH, min_of(dpm_rate(1.0, "2")), "{:.1f}"),
+        V(BOTH, max_of(dpm_rate(1.0, "2")), "{:.1f}"),
+        V(BOTH, min_of(dpm_rate(1.4, "2")), "{:.1f}"),
+        V(BOTH, max_of(dpm_rate(1.4, "2")), "{:.1f}"),
+        V(BOTH, min_of(dpm_speedup(1.0)), "{:.2f}"),
+        V(BOTH, max_of(dpm_speedup(1.0)), "{:.2f}"),
+        V(BOTH, min_of(dpm_speedup(1.4)), "{:.2f}"),
+        V(BOTH, max_of(dpm_speedup(1.4)), "{:.2f}"),
+    ),
+    C(
+        README,
+        "at a load average of {}-{} on the 2 cores",
+        V(BOTH, min_of(lambda d: d["load_average_1min"]), "{:.1f}"),
+        V(BOTH, max_of(lambda d: d["load_average_1min"]), "{:.1f}"),
+    ),
+    C(
+        README,
+        "a core to spare (load about {}, commit 1e638d4) the same benchmark gave {}x and {}x",
+        V(DPM_IDLE, "load_average_1min", "{:.0f}"),
+        V(DPM_IDLE, dpm_speedup(1.0), "{:.2f}"),
+        V(DPM_IDLE, dpm_speedup(1.4), "{:.2f}"),
+    ),
+    C(
+        README,
+        "{}x at 8000 particles",
+        V(SCALING, dpm_speedup(1.0, 40.0), "{:.2f}"),
+    ),
+    C(
+        README,
+        "({} M against {} M for one thread; the team alone would do {} M)",
+        V(BUSY, dpm_rate(1.0, "2-auto"), "{:.1f}"),
+        V(BUSY, dpm_rate(1.0, "1"), "{:.1f}"),
+        V(BUSY, dpm_rate(1.0, "2"), "{:.1f}"),
+    ),
+    C(
+        README,
+        "9.6e12 particle-steps: about {} core-hours at the one-core rate of the first run at s = 1",
+        V(DPM1, dpm_rate(1.0, "1"), lambda m: f"{9.6e12 / (m * 1e6) / 3600:.0f}"),
+    ),
+    # docs/performance.md
+    C(
+        PERF,
+        "**Target PID <= 5e-8 s at p = 1..3 for >= 1e4 DOFs: {}** in both scenes; the worst case "
+        "is {}, p = {}, {} DOFs: {} s wall, {} s CPU",
+        V(THR, "summary.meets_target", lambda ok: "met" if ok else "missed"),
+        V(THR, "summary.worst_at.scene", lambda sc: "x-z" if sc == "xz" else "the column"),
+        V(THR, "summary.worst_at.p", "{}"),
+        V(THR, "summary.worst_at.ndofs", lambda n: f"1e{len(str(int(n))) - 1}"),
+        V(THR, "summary.worst_pid_p1_3_ge_1e4_dofs", e1),
+        V(THR, "summary.worst_pid_cpu_p1_3_ge_1e4_dofs", e1),
+    ),
+    C(
+        PERF,
+        "same run (load average {} on the 2 cores at its end)",
+        V(THR, "summary.load_average_end[0]", "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "for the 1e6-DOF meshes: {} MB (x-z, p = 3, 250 x 250), {} MB (x-z, p = 1, 500 x 500), "
+        "{} MB (column, p = 3); {} MB of that is the interpreter",
+        V(THR, "peak_rss[scene=xz,p=3].peak_rss_mb", "{:.0f}"),
+        V(THR, "peak_rss[scene=xz,p=1].peak_rss_mb", "{:.0f}"),
+        V(THR, "peak_rss[scene=z,p=3].peak_rss_mb", "{:.0f}"),
+        V(THR, lambda d: min(r["rss_after_imports_mb"] for r in d["peak_rss"]), "{:.0f}"),
+    ),
+    C(PERF, "The solution itself is {} MB", V(THR, "peak_rss[0].solution_mb", "{:.1f}")),
+    C(
+        PERF,
+        "1e-2 needs p = {} on about {} x {} (about {} s CPU) and 1e-3 about {} CPU hours",
+        V(WP, "results.xz.extrapolated.1e-02.p", "{}"),
+        V(WP, lambda d: d["results"]["xz"]["extrapolated"]["1e-02"]["nz"] * 8 // 3, "{}"),
+        V(WP, "results.xz.extrapolated.1e-02.nz", "{}"),
+        V(WP, "results.xz.extrapolated.1e-02.cpu_estimate", "{:.0f}"),
+        V(WP, "results.xz.extrapolated.1e-03.cpu_estimate", lambda c: f"{c / 3600:.0f}"),
+    ),
+    # docs/dpm.md
+    C(
+        DPM_DOC,
+        "on commit 1e638d4 (load about {}; "
+        "`git show 1e638d4:benchmarks/results/dpm_throughput.json`), "
+        "{} / {} M and {}x at s = 1, {} / {} M and {}x at s = 1.4; on commit 18ed4be, before the "
+        "last balancing change, {} / {} M and {}x, {} / {} M and {}x.",
+        V(DPM_IDLE, "load_average_1min", "{:.0f}"),
+        *(
+            V(src, f, fmt)
+            for src in (DPM_IDLE, DPM_18ED4BE)
+            for s in (1.0, 1.4)
+            for f, fmt in (
+                (dpm_rate(s, "1"), "{:.1f}"),
+                (dpm_rate(s, "2"), "{:.1f}"),
+                (dpm_speedup(s), "{:.2f}"),
+            )
+        ),
+    ),
+    C(
+        DPM_DOC,
+        "with everything below except the renumbering it gave {}-{}x (commit 18ed4be",
+        V(NOSORT_18ED4BE, dpm_speedup(1.4), "{:.2f}"),
+        V(NOSORT_18ED4BE, dpm_speedup(1.0), "{:.2f}"),
+    ),
+    C(
+        DPM_DOC,
+        "this raised the one-thread rate from {} M to {} M and the 2-thread ratio from {} to {}",
+        V(NOSORT_18ED4BE, dpm_rate(1.0, "1"), "{:.1f}"),
+        V(DPM_18ED4BE, dpm_rate(1.0, "1"), "{:.1f}"),
+        V(NOSORT_18ED4BE, dpm_speedup(1.0), "{:.2f}"),
+        V(DPM_18ED4BE, dpm_speedup(1.0), "{:.2f}"),
+    ),
+    C(
+        DPM_DOC,
+        "one thread {} M, the team {} M.",
+        V(BUSY, dpm_rate(1.0, "1"), "{:.1f}"),
+        V(BUSY, dpm_rate(1.0, "2"), "{:.1f}"),
+    ),
+    C(
+        DPM_DOC,
+        "(`system.TeamChoice`): {} M in the same busy run ({}x of one thread)",
+        V(BUSY, dpm_rate(1.0, "2-auto"), "{:.1f}"),
+        V(BUSY, dpm_speedup(1.0), "{:.2f}"),
+    ),
+    C(
+        DPM_DOC,
+        "costs: {}x at 8000 particles (`--scaling`, table). At 32 000 the one-thread rate is {} M",
+        V(SCALING, dpm_speedup(1.0, 40.0), "{:.2f}"),
+        V(SCALING, dpm_rate(1.0, "1", 80.0), "{:.1f}"),
+    ),
+    C(
+        DPM_DOC,
+        "at a 1-minute load average of {}-{} at the end of the runs",
+        V(DPM_FILES, min_of(lambda d: d["load_average_1min"]), "{:.1f}"),
+        V(DPM_FILES, max_of(lambda d: d["load_average_1min"]), "{:.1f}"),
+    ),
+    # README, Robustness
+    C(
+        README,
+        "`python benchmarks/stability.py` ({} s;",
+        V(STAB, "provenance.wall_s", "{:.0f}"),
+    ),
+    C(
+        README,
+        "Result: **{} of {} green**; worst values within {} below 0 and {} above 1, worst mass "
+        "balance {}, worst L1 error {} of its bound; the {} stops",
+        V(STAB, "green", "{}"),
+        V(STAB, lambda d: len(d["rows"]), "{}"),
+        V(STAB, lambda d: -d["worst"]["phi_min"], "{:.1e}"),
+        V(STAB, lambda d: d["worst"]["phi_max"] - 1.0, "{:.1e}"),
+        V(STAB, "worst.mass_balance", "{:.1e}"),
+        V(STAB, "worst.l1_over_bound", "{:.2f}"),
+        V(STAB, stability_stopped, "{}"),
+    ),
+]
+
+
+# ---- checking ------------------------------------------------------------------------------
+
+
+def _norm(text: str) -> str:
+    return re.sub(r"\s+", " ", text)
+
+
+TIMING = re.compile(
+    r"(?<![\w.])\d+(?:\.\d+)?(?:e[-+]?\d+)?(?:-\d+(?:\.\d+)?(?:e[-+]?\d+)?)? ?"
+    r"(?:s|ms|min|minutes|hours|core-hours|days)\b"
+)
+
+
+def _readme_body(text: str) -> str:
+    """The README without its Layout section (paths and names, no measurements)."""
+    return re.sub(r"\n## Layout\n.*?(?=\n## |\Z)", "\n", text, flags=re.S)
+
+
+def render(claim: Claim, load: Callable[[str], dict]) -> str:
+    nums = []
+    for v in claim.values:
+        if isinstance(v.results, tuple):
+            x = v.path([load(f) for f in v.results])
+        else:
+            x = lookup(load(v.results), v.path)
+        nums.append(v.fmt(x) if callable(v.fmt) else v.fmt.format(x))
+    return claim.text.format(*nums)
+
+
+def load_results(results: Path, name: str) -> dict:
+    """A results file: ``NAME`` in ``results``, or ``git:COMMIT:PATH`` from the history."""
+    if name.startswith("git:"):
+        import subprocess
+
+        _, commit, path = name.split(":", 2)
+        out = subprocess.run(
+            ["git", "-C", str(ROOT), "show", f"{commit}:{path}"],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        if out.returncode != 0:
+            raise FileNotFoundError(f"{commit}:{path}: {out.stderr.strip()}")
+        return json.loads(out.stdout)
+    return json.loads((results / name).read_text())
+
+
+def check(docs_root: Path = ROOT, results: Path = RESULTS) -> tuple[list[str], int]:
+    """Problems found (one line each) and the number of claims checked."""
+    cache: dict[str, dict] = {}
+
+    def load(name: str) -> dict:
+        if name not in cache:
+            cache[name] = load_results(results, name)
+        return cache[name]
+
+    docs: dict[str, str] = {}
+
+    def doc(name: str) -> str:
+        if name not in docs:
+            text = (docs_root / name).read_text()
+            docs[name] = _norm(_readme_body(text) if name == README else text)
+        return docs[name]
+
+    problems: list[str] = []
+    spans: dict[str, list[tuple[int, int]]] = {}
+    n = 0
+    for claim in CLAIMS:
+        n += 1
+        try:
+            want = _norm(claim.text if claim.quoted else render(claim, load))
+        except (KeyError, IndexError, StopIteration, FileNotFoundError, TypeError) as e:
+            problems.append(f"{claim.doc}: {claim.text!r}: results not readable ({e!r})")
+            continue
+        text = doc(claim.doc)
+        found = [m.start() for m in re.finditer(re.escape(want), text)]
+        if not found:
+            where = "quoted figure" if claim.quoted else "from the results files"
+            problems.append(f"{claim.doc}: expected {want!r} ({where}), not found")
+        for i in found:
+            spans.setdefault(claim.doc, []).append((i, i + len(want)))
+    for name, files, build in TABLES:
+        try:
+            rows = build(*(load(f) for f in files))
+        except (KeyError, IndexError, StopIteration, FileNotFoundError, TypeError) as e:
+            problems.append(f"{name}: table from {', '.join(files)} not readable ({e!r})")
+            continue
+        for row in rows:
+            n += 1
+            if _norm(row) not in doc(name):
+                problems.append(f"{name}: table row {row!r} (from {', '.join(files)}) not found")
+    text = doc(README)
+    covered = spans.get(README, [])
+    for m in TIMING.finditer(text):
+        if not any(a <= m.start() and m.end() <= b for a, b in covered):
+            ctx = text[max(0, m.start() - 40) : m.end() + 10]
+            problems.append(f"{README}: timing {m.group()!r} has no claim (...{ctx}...)")
+    return problems, n
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--docs-root", type=Path, default=ROOT, help="where README.md and docs/ are")
+    ap.add_argument("--results", type=Path, default=RESULTS, help="where the results files are")
+    ap.add_argument("--tables", action="store_true", help="print the tables from the JSON")
+    args = ap.parse_args(argv)
+    if args.tables:
+        for name, files, build in TABLES:
+            print(f"{name} ({', '.join(files)}):")
+            data = [load_results(args.results, f) for f in files]
+            print("\n".join(build(*data)) + "\n")
+        return 0
+    problems, n = check(args.docs_root, args.results)
+    for p in problems:
+        print(p)
+    print(f"{n} claims checked, {len(problems)} problems")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
