@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import sys
 from collections.abc import Callable
@@ -143,7 +144,8 @@ def dpm_speedup(s: float, box: float = 20.0) -> Callable[[dict], float]:
 
 def pid_range_text(d: dict) -> str:
     """``0.7-1.9e-8``: both ends in the upper end's power of ten."""
-    lo, hi = pid_range(True)(d), pid_range(False)(d)
+    dofs = (1e4, 1e5, 1e6)
+    lo, hi = pid_range(True, dofs)(d), pid_range(False, dofs)(d)
     e = int(f"{hi:.1e}".split("e")[1])
     return f"{lo / 10**e:.1f}-{hi / 10**e:.1f}e{e}"
 
@@ -155,6 +157,23 @@ def min_of(f: Callable[[dict], float]) -> Callable[[list[dict]], float]:
 
 def max_of(f: Callable[[dict], float]) -> Callable[[list[dict]], float]:
     return lambda ds: max(f(d) for d in ds)
+
+
+def _parts(d: dict, p_min: int = 0) -> list[tuple[dict, dict]]:
+    """(numba, numpy) rows at about 1e5 DOFs, one thread, every scene and order >= p_min."""
+    out = []
+    for scene in ("z", "xz"):
+        for p in range(p_min, 4):
+            out.append((_thr_row(d, scene, p, 1e5, "numba"), _thr_row(d, scene, p, 1e5, "numpy")))
+    return out
+
+
+def step_speedups(d: dict) -> list[float]:
+    return [q["pid_step_cpu"] / r["pid_step_cpu"] for r, q in _parts(d)]
+
+
+def venkat_speedups(d: dict) -> list[float]:
+    return [q["pid_venkat_cpu"] / r["pid_venkat_cpu"] for r, q in _parts(d, 1)]
 
 
 def stability_total_wall(d: dict) -> float:
@@ -434,6 +453,7 @@ DPM_FILES = (
 )
 SCALING = "dpm_throughput_scaling.json"
 DPM_DOC = "docs/dpm.md"
+THR_55CA662 = "git:55ca662:benchmarks/results/throughput.json"
 PERF = "docs/performance.md"
 TTA = "time_to_answer.json"
 ROUTES = "fig2_routes.json"
@@ -478,8 +498,7 @@ CLAIMS: list[Claim] = [
     # README, Performance
     C(
         README,
-        "(PID) {} s at p = 1..3 for 1e4-1e5 DOFs in both scenes, at most {} s at 1e6 DOFs "
-        "(target {} s;",
+        "(PID) {} s at p = 1..3 for 1e4-1e6 DOFs in both scenes, at most {} s (target {} s;",
         V(THR, lambda d: pid_range_text(d), "{}"),
         V(THR, "summary.worst_pid_p1_3_ge_1e4_dofs", e1),
         V(THR, "summary.target_pid", e0),
@@ -525,31 +544,18 @@ CLAIMS: list[Claim] = [
     ),
     C(
         README,
-        "one core {}-{} M particle-steps/s at s = 1 (2000 flowing particles) and {}-{} M at "
+        "one core {} and {} M particle-steps/s at s = 1 (2000 flowing particles), {} and {} M at "
         "s = 1.4",
-        V(BOTH, min_of(dpm_rate(1.0, "1")), "{:.1f}"),
-        V(BOTH, max_of(dpm_rate(1.0, "1")), "{:.1f}"),
-        V(BOTH, min_of(dpm_rate(1.4, "1")), "{:.1f}"),
-        V(BOTH, max_of(dpm_rate(1.4, "1")), "{:.1f}"),
+        *(V(f, dpm_rate(s, "1"), "{:.1f}") for s in (1.0, 1.4) for f in (DPM1, DPM2)),
     ),
     Q(README, "against the 8.5-10 M the issue quotes for LAMMPS on this kind of machine"),
     C(
         README,
-        "Both cores (`threads = 2`): {}-{} M and {}-{} M, **{}-{}x and {}-{}x** over the two runs",
-        V(BOTH, min_of(dpm_rate(1.0, "2")), "{:.1f}"),
-        V(BOTH, max_of(dpm_rate(1.0, "2")), "{:.1f}"),
-        V(BOTH, min_of(dpm_rate(1.4, "2")), "{:.1f}"),
-        V(BOTH, max_of(dpm_rate(1.4, "2")), "{:.1f}"),
-        V(BOTH, min_of(dpm_speedup(1.0)), "{:.2f}"),
-        V(BOTH, max_of(dpm_speedup(1.0)), "{:.2f}"),
-        V(BOTH, min_of(dpm_speedup(1.4)), "{:.2f}"),
-        V(BOTH, max_of(dpm_speedup(1.4)), "{:.2f}"),
-    ),
-    C(
-        README,
-        "at a load average of {}-{} on the 2 cores",
-        V(BOTH, min_of(lambda d: d["load_average_1min"]), "{:.1f}"),
-        V(BOTH, max_of(lambda d: d["load_average_1min"]), "{:.1f}"),
+        "Both cores (`threads = 2`): {} and {} M at s = 1, {} and {} M at s = 1.4, that is "
+        "**{}x and {}x, {}x and {}x**, at a load average of {} and {}",
+        *(V(f, dpm_rate(s, "2"), "{:.1f}") for s in (1.0, 1.4) for f in (DPM1, DPM2)),
+        *(V(f, dpm_speedup(s), "{:.2f}") for s in (1.0, 1.4) for f in (DPM1, DPM2)),
+        *(V(f, "load_average_1min", "{:.1f}") for f in (DPM1, DPM2)),
     ),
     C(
         README,
@@ -562,6 +568,11 @@ CLAIMS: list[Claim] = [
         README,
         "{}x at 8000 particles",
         V(SCALING, dpm_speedup(1.0, 40.0), "{:.2f}"),
+    ),
+    C(
+        README,
+        "`dpm_throughput_busy.json`; run at load {})",
+        V(BUSY, "load_average_1min", "{:.0f}"),
     ),
     C(
         README,
@@ -579,13 +590,37 @@ CLAIMS: list[Claim] = [
     C(
         PERF,
         "**Target PID <= 5e-8 s at p = 1..3 for >= 1e4 DOFs: {}** in both scenes; the worst case "
-        "is {}, p = {}, {} DOFs: {} s wall, {} s CPU",
+        "is {}, p = {}, {} DOFs: {} s wall, {} s CPU (the 1e6-DOF meshes",
         V(THR, "summary.meets_target", lambda ok: "met" if ok else "missed"),
         V(THR, "summary.worst_at.scene", lambda sc: "x-z" if sc == "xz" else "the column"),
         V(THR, "summary.worst_at.p", "{}"),
-        V(THR, "summary.worst_at.ndofs", lambda n: f"1e{len(str(int(n))) - 1}"),
+        V(THR, "summary.worst_at.ndofs", lambda n: f"1e{round(math.log10(n))}"),
         V(THR, "summary.worst_pid_p1_3_ge_1e4_dofs", e1),
         V(THR, "summary.worst_pid_cpu_p1_3_ge_1e4_dofs", e1),
+    ),
+    C(
+        PERF,
+        "gain there is the limiter and the whole step, {}-{}x. The venkat kernel",
+        V(THR, lambda d: min(step_speedups(d)), "{:.1f}"),
+        V(THR, lambda d: max(step_speedups(d)), "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "costs about what TVB does, {}-{}x less than its numpy code",
+        V(THR, lambda d: min(venkat_speedups(d)), "{:.0f}"),
+        V(THR, lambda d: max(venkat_speedups(d)), "{:.0f}"),
+    ),
+    C(
+        PERF,
+        "55ca662:benchmarks/results/throughput.json`: x-z, p = 0, 1e4 DOFs, {} / {})",
+        V(THR_55CA662, lambda d: _thr_row(d, "xz", 0, 1e4, "numba", 1)["pid"], "{:.1e}"),
+        V(THR_55CA662, lambda d: _thr_row(d, "xz", 0, 1e4, "numba", 2)["pid"], "{:.1e}"),
+    ),
+    C(
+        PERF,
+        "(`machine.load_average`; {}-{} for the runs behind this page)",
+        V((THR, WP, TTA), min_of(lambda d: d["machine"]["load_average"][0]), "{:.1f}"),
+        V((THR, WP, TTA), max_of(lambda d: d["machine"]["load_average"][0]), "{:.1f}"),
     ),
     C(
         PERF,
