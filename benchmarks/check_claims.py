@@ -444,6 +444,8 @@ BOTH = ("dpm_throughput.json", "dpm_throughput_run2.json")  # the two runs of th
 DPM_IDLE = "git:1e638d4:benchmarks/results/dpm_throughput.json"
 DPM_18ED4BE = "git:18ed4be:benchmarks/results/dpm_throughput.json"
 NOSORT_18ED4BE = "git:18ed4be:benchmarks/results/dpm_throughput_nosort.json"
+DPM_A1E297D = "git:a1e297d:benchmarks/results/dpm_throughput.json"
+DPM2_A1E297D = "git:a1e297d:benchmarks/results/dpm_throughput_run2.json"
 BUSY = "dpm_throughput_busy.json"
 DPM_FILES = (
     "dpm_throughput.json",
@@ -664,6 +666,16 @@ CLAIMS: list[Claim] = [
                 (dpm_speedup(s), "{:.2f}"),
             )
         ),
+    ),
+    C(
+        DPM_DOC,
+        "A first pair of runs of the current code at load {} and {} "
+        "(`git show a1e297d:benchmarks/results/dpm_throughput.json`, `..._run2.json`) gave "
+        "{}x and {}x at s = 1.",
+        V(DPM_A1E297D, "load_average_1min", "{:.1f}"),
+        V(DPM2_A1E297D, "load_average_1min", "{:.1f}"),
+        V(DPM_A1E297D, dpm_speedup(1.0), "{:.2f}"),
+        V(DPM2_A1E297D, dpm_speedup(1.0), "{:.2f}"),
     ),
     C(
         DPM_DOC,

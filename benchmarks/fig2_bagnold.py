@@ -142,6 +142,7 @@ def main(argv: list[str] | None = None) -> None:
             }
             print(f"{name}: steady ({mesh}) {entry[f'steady_{mesh}']}", flush=True)
         report[name] = entry
+        report.update(C.record(argv))  # the date and wall time when this file was last written
         json_path.write_text(json.dumps(report, indent=2))
     print(
         json.dumps(
