@@ -469,6 +469,10 @@ README = "README.md"
 
 FIG2A = "fig2a-homogeneous-simple-shear"
 FIG2E = "fig2e-homogeneous-bagnold"
+FIG2G = "fig2g-graded-bagnold"
+BAG = "fig2_bagnold.json"
+BAG_3772AF6 = "git:3772af6:benchmarks/results/fig2_bagnold.json"
+STEADY_DOC = "docs/steady.md"
 
 CLAIMS: list[Claim] = [
     # README, Quick start
@@ -647,6 +651,43 @@ CLAIMS: list[Claim] = [
         V(WP, "results.xz.extrapolated.1e-02.nz", "{}"),
         V(WP, "results.xz.extrapolated.1e-02.cpu_estimate", "{:.0f}"),
         V(WP, "results.xz.extrapolated.1e-03.cpu_estimate", lambda c: f"{c / 3600:.0f}"),
+    ),
+    C(
+        PERF,
+        "At p = 3 the steady state is not reached on 32 x 12 and 64 x 24 by t = 20: the rate is "
+        "still {} and {} there",
+        V(WP, "results.xz.runs.3[nz=12].steady_rate", e1),
+        V(WP, "results.xz.runs.3[nz=24].steady_rate", e1),
+    ),
+    # docs/steady.md
+    C(
+        STEADY_DOC,
+        "is steady at t = {} ({} s, {} steps), 2(g) only at t = {}",
+        V(BAG, f"{FIG2E}.transient.final_time", "{:.2f}"),
+        V(BAG, f"{FIG2E}.transient.wall_time", "{:.1f}"),
+        V(BAG, f"{FIG2E}.transient.steps", "{}"),
+        V(BAG, f"{FIG2G}.transient.final_time", "{:.0f}"),
+    ),
+    C(
+        STEADY_DOC,
+        "takes longer): {} s of wall time and {} steps, against {} s ({} x-steps) for the march "
+        "(L1 difference to the transient steady state: {}; 2(e): {} graded, {} mapped)",
+        V(BAG, f"{FIG2G}.transient.wall_time", "{:.0f}"),
+        V(BAG, f"{FIG2G}.transient.steps", "{}"),
+        V(BAG, f"{FIG2G}.steady_graded.wall_time", "{:.2f}"),
+        V(BAG, f"{FIG2G}.steady_graded.steps", "{}"),
+        V(BAG, f"{FIG2G}.steady_graded.l1_difference_to_transient", "{:.4f}"),
+        V(BAG, f"{FIG2E}.steady_graded.l1_difference_to_transient", "{:.5f}"),
+        V(BAG, f"{FIG2E}.steady_mapped.l1_difference_to_transient", "{:.5f}"),
+    ),
+    C(
+        STEADY_DOC,
+        "says `steady: false` at t = {} and t = {}; their saved steps stop changing at t = {} and "
+        "t = {}, `t_steady_saves`",
+        V(BAG_3772AF6, f"{FIG2E}.transient.final_time", "{:.0f}"),
+        V(BAG_3772AF6, f"{FIG2G}.transient.final_time", "{:.0f}"),
+        V(BAG_3772AF6, f"{FIG2E}.transient.t_steady_saves", "{:.0f}"),
+        V(BAG_3772AF6, f"{FIG2G}.transient.t_steady_saves", "{:.0f}"),
     ),
     # docs/dpm.md
     C(
