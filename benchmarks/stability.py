@@ -11,7 +11,7 @@ infinite slope at the surface), and CFL numbers up to the documented limit (1) a
 
 Each row checks: no NaN/Inf; 0 <= phi <= 1 to round-off (1e-13) at every check point; the
 species-1 balance closed to 1e-12 relative; for the column, the L1 error against the exact
-solution at t = 0.6 x (time to full segregation: both shocks in flight) below 2.5 h (each
+solution at t = 0.6 x (time to full segregation: both shocks in flight) below 1.5 h (each
 shock smeared over about one element costs about h x jump); above the stable CFL: stable as
 above, or stopped with a clear message.
 
@@ -30,6 +30,7 @@ import sys
 import time
 from pathlib import Path
 
+import _common as C  # noqa: I001  (puts this checkout first on sys.path)
 import numpy as np
 
 import dgseg
@@ -200,12 +201,10 @@ def main(argv=None) -> int:
         print("stop " + r["label"] + "  " + r["message"])
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    from dgseg.io.outputs import machine_info
-
     out.write_text(
         json.dumps(
             {
-                "machine": machine_info(),
+                **C.record(argv),
                 "quick": args.quick,
                 "worst": worst,
                 "green": len(rows) - len(bad),
