@@ -807,11 +807,18 @@ def render(claim: Claim, load: Callable[[str], dict]) -> str:
 
 
 def load_results(results: Path, name: str) -> dict:
-    """A results file: ``NAME`` in ``results``, or ``git:COMMIT:PATH`` from the history."""
+    """A results file: ``NAME`` in ``results``, or ``git:COMMIT:PATH`` from the history.
+
+    A results file of an earlier commit is kept in ``results/history/COMMIT/`` (a shallow clone
+    has no history to show it from); ``git show`` is the fallback.
+    """
     if name.startswith("git:"):
         import subprocess
 
         _, commit, path = name.split(":", 2)
+        kept = results / "history" / commit / Path(path).name
+        if kept.exists():
+            return json.loads(kept.read_text())
         out = subprocess.run(
             ["git", "-C", str(ROOT), "show", f"{commit}:{path}"],
             capture_output=True,
