@@ -2,15 +2,19 @@
 benchmarks/stability.py must be all green (the full matrix is the benchmark)."""
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
 
-spec = importlib.util.spec_from_file_location(
-    "stability", Path(__file__).parents[1] / "benchmarks" / "stability.py"
-)
+BENCHMARKS = Path(__file__).parents[1] / "benchmarks"
+spec = importlib.util.spec_from_file_location("stability", BENCHMARKS / "stability.py")
 stability = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(stability)
+sys.path.insert(0, str(BENCHMARKS))  # the script imports its sibling _common, as when it runs
+try:
+    spec.loader.exec_module(stability)
+finally:
+    sys.path.remove(str(BENCHMARKS))
 
 ENTRIES = stability.matrix(quick=True)
 
