@@ -19,8 +19,39 @@ def test_every_key_is_documented_with_its_default():
 
 
 def test_shipped_cases_validate():
-    for path in sorted((Path(__file__).parents[1] / "cases").glob("*.toml")):
-        Case.from_toml(path)
+    """Every shipped case validates completely: named after its file, every key of every table
+    it uses resolved (defaults filled in, the [dpm]/[sweep] tables of particle cases too), and
+    validation is a fixed point (the resolved case validates to itself)."""
+    from dgseg.case import ABSENT, TABLES
+    from dgseg.dpm.params import DPM_KEYS, SWEEP_KEYS
+
+    paths = sorted((Path(__file__).parents[1] / "cases").glob("*.toml"))
+    kinds = set()
+    for path in paths:
+        case = Case.from_toml(path)
+        kinds.add(case.kind)
+        assert case.name == path.stem
+        if case.kind in ("dpm", "sweep"):
+            skip = {"size_ratio", "density_ratio"} if case.kind == "sweep" else set()
+            assert set(case.data["dpm"]) >= set(DPM_KEYS) - skip, path.name
+            assert all(case.data["dpm"][k] is not None for k in set(DPM_KEYS) - skip), path.name
+            if case.kind == "sweep":
+                assert set(case.data["sweep"]) == set(SWEEP_KEYS), path.name
+        else:
+            for table, keys in TABLES.items():
+                if table not in case.data:
+                    continue
+                need = {k for k, key in keys.items() if key.default is not ABSENT}
+                if table == "mesh" and case.scene == "z":
+                    need -= {"length", "nx"}
+                assert need <= set(case.data[table]), (
+                    path.name,
+                    table,
+                    need - set(case.data[table]),
+                )
+        again = Case.from_dict(case.data["_input"])
+        assert again.to_dict() == case.to_dict(), path.name
+    assert kinds == {"dg", "exact", "dpm", "sweep"} and len(paths) == 15
 
 
 def test_S0_resolves_through_size_and_density_ratio():

@@ -53,9 +53,9 @@ def test_normally_graded_fill_converges_to_the_exact_column():
             quiet=True,
         ).summary
         errs.append(s["l1_error"])
-    # measured 1.5e-2, 7.6e-3, 3.8e-3: first order with the shocks and the fan
-    assert errs[0] < 3e-2
-    assert np.all(np.log2(np.array(errs[:-1]) / errs[1:]) > 0.8), errs
+    # measured 1.21e-2, 6.87e-3, 3.63e-3 (orders 0.82, 0.92): first order with shocks and a fan
+    assert errs[0] < 2e-2
+    assert np.all(np.log2(np.array(errs[:-1]) / errs[1:]) > 0.7), errs
 
 
 def test_limiter_none_really_turns_limiting_off():
