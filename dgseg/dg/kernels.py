@@ -659,7 +659,7 @@ def tvb_2d_kernel(U, mean, slope_x, slope_z, one, lin_x, lin_z, Mh2x, Mh2z, infl
 
 @numba.njit(cache=True, fastmath=_FM, inline="always")
 def _venkat(s, dp, dm, eps2):
-    """``smooth_limiter.venkat_factor`` for scalars: min over both faces of psi, in [0, 1]."""
+    """``limiters.venkat_factor`` for scalars: min over both faces of psi, in [0, 1]."""
     a = abs(s)
     sg = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
     out = 1.0
@@ -676,7 +676,7 @@ def _venkat(s, dp, dm, eps2):
 def venkat_1d_kernel(U, mean, slope, one, eps2, m):
     """Smooth (Venkatakrishnan) slope limiter of the column, in place; count of cells changed.
 
-    Same computation as ``smooth_limiter.venkat_limiter_1d`` (the numpy reference), which
+    Same computation as ``limiters.venkat_limiter_1d`` (the numpy reference), which
     rescales every cell (by 1 where the factor is 1); ``m`` is scratch for the means.
     """
     nz, nb = U.shape
@@ -705,7 +705,7 @@ def venkat_1d_kernel(U, mean, slope, one, eps2, m):
 
 @_pjit
 def venkat_2d_kernel(U, mean, slope_x, slope_z, one, lin_x, lin_z, eps2x, eps2z, inflow_means, m):
-    """Smooth slope limiter in x and z, in place (``smooth_limiter.venkat_limiter_2d``); count."""
+    """Smooth slope limiter in x and z, in place (``limiters.venkat_limiter_2d``); count."""
     nz, nx, nb = U.shape
     for j in prange(nz):
         for i in range(nx):
