@@ -45,6 +45,12 @@ def admissibility_check(means: Callable[[Array], Array], limiter: str) -> Callab
     return check
 
 
+def balance_defect(mass0: float, mass: float, inflow: float) -> float:
+    """Relative defect of the species-1 balance ``mass(t) - mass(0) = int inflow dt``."""
+    scale = max(abs(mass0), abs(mass), abs(inflow), 1e-300)
+    return abs(mass - mass0 - inflow) / scale
+
+
 class BalanceCallback(Callback):
     """Stop the run when the species-1 balance opens: mass(t) - mass(0) != int inflow dt.
 
@@ -61,8 +67,7 @@ class BalanceCallback(Callback):
     def after_step(self, state: State, U_old: Array) -> bool:  # noqa: D102
         m = mass(self.semi, state.U)
         inflow = self.inflow_before + state.inflow_integral
-        scale = max(abs(self.mass0), abs(m), abs(inflow), 1e-300)
-        defect = abs(m - self.mass0 - inflow) / scale
+        defect = balance_defect(self.mass0, m, inflow)
         if defect > self.tol:
             state.stop_reason = "diverged"
             raise SolverDiverged(

@@ -24,6 +24,7 @@ from ..dg.callbacks import (
     SaveCallback,
     SteadyStateCallback,
     admissibility_check,
+    balance_defect,
 )
 from ..dg.fields import mass, output_mesh, phi_range, project_initial
 from ..dg.timestepping import Callback, SolverDiverged, State, integrate
@@ -94,7 +95,6 @@ def run_transient(
         lo, hi = phi_range(semi, state.U)
         m = mass(semi, state.U)
         inflow = inflow_before + state.inflow_integral
-        scale = max(abs(mass0), abs(m), abs(inflow), 1e-300)
         summary.update(
             status=status,
             wall_time=state.wall,
@@ -106,7 +106,7 @@ def run_transient(
             mass_initial=mass0,
             mass_final=m,
             boundary_inflow=inflow,
-            mass_balance=abs(m - mass0 - inflow) / scale,
+            mass_balance=balance_defect(mass0, m, inflow),
             steady=steady_cb.steady,
             steady_rate=steady_cb.rate if math.isfinite(steady_cb.rate) else None,
             saved_steps=len(writer.steps) if write else 0,
