@@ -2,7 +2,8 @@
 
     python benchmarks/dpm_engines.py                        # the full study (hours, see below)
     python benchmarks/dpm_engines.py --seeds 3 --box 8 4 6 --end 200 --name dpm_engines_reduced
-    (--resume: keep the runs of an earlier results file of the same settings, add new seeds)
+    (--resume: keep the runs of an earlier results file of the same settings, add new seeds;
+    the file is written after every run, so a stopped study resumes where it stopped)
 
 Cases: (s, r) = (1.4, 1.0) (size-driven), (1.0, 1.4) (density-driven) and two points on
 s^3 = r, (1.2, 1.728) and (0.8, 0.512); each on both engines (``[dpm] engine = "native"`` on one
@@ -164,6 +165,11 @@ def main() -> None:
                         runs.append(earlier[key])
                         continue
                     runs.append(one_run(s, r, eng, seed, args, pathlib.Path(tmp)))
+                    # Written after every run: a study of hours that is stopped keeps its
+                    # finished runs, and --resume picks them up.
+                    partial = {"settings": settings, "complete": False, "runs": runs}
+                    C.RESULTS.mkdir(exist_ok=True)
+                    path.write_text(json.dumps({**partial, **C.record()}, indent=2) + "\n")
     rows = summarise(runs)
     rate = {
         e: statistics.median(
@@ -198,6 +204,7 @@ def main() -> None:
         f"{statistics.median(ratios):.2f} (median of {len(ratios)} run pairs)"
     )
     out = {
+        "complete": True,
         "settings": {
             "box": args.box,
             "end": args.end,
