@@ -118,6 +118,7 @@ TABLES: dict[str, dict[str, Key]] = {
         "figure": _choice("field", "field", "shock-lines", doc="phi snapshots or figure 1"),
         "times": Key("floatlist", ABSENT, lo=0.0, doc="snapshot times besides the last step"),
         "exact_lines": Key("bool", True, doc="draw the exact shock lines where they exist"),
+        "mesh": Key("bool", False, doc="draw the element edges (the mesh of the step shown)"),
         "phi0": Key("floatlist", ABSENT, lo=0.0, hi=1.0, doc="inflow fractions (shock-lines)"),
     },
     "output": {
@@ -384,8 +385,6 @@ def _resolve_adapt(data: dict[str, Any]) -> None:
         raise CaseError(
             "mesh.levels", levels, "adaptive meshes have no diffusion yet: use 0 with flow.D > 0"
         )
-    if "plot" in data:
-        raise CaseError("[plot]", "<table>", "figures of adapted meshes are not available yet")
     data.setdefault("adapt", check_table("adapt", {}, TABLES["adapt"]))
 
 

@@ -7,7 +7,9 @@
   and is the largest s for which the paper holds the model valid).
 * :func:`plot_field` -- a phi(x, z) snapshot (pcolormesh, rainbow colour map as in the paper's
   figure 2, colour bar 0..1) with optional exact shock lines on top; :func:`exact_overlay` builds
-  those lines from :mod:`dgseg.exact`.
+  those lines from :mod:`dgseg.exact`.  ``edges`` draws the element edges of the mesh over the
+  colours (``[plot] mesh = true``): thin, dark grey, one ``LineCollection`` of segments, so that
+  a mesh of 1e5 faces costs one artist; they sit above the colours and below the shock lines.
 
 Every function returns the data it drew, read back from the matplotlib artists, so a test can
 compare them with the solver's or with :mod:`dgseg.exact`.  Figures are written at exactly
@@ -22,6 +24,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
@@ -34,6 +37,8 @@ __all__ = ["exact_overlay", "figure1_data", "plot_field", "plot_figure1"]
 
 _MODEL_STYLE = {"color": "k", "linestyle": "-", "linewidth": 1.8}
 _GT_STYLE = {"color": "tab:blue", "linestyle": "--", "linewidth": 1.5}
+# element edges: neutral on the rainbow map, thin enough that a refined band stays readable
+_EDGE_STYLE = {"colors": "0.15", "linewidths": 0.4, "alpha": 0.8}
 
 
 def _new_figure(figsize: tuple[float, float], dpi: float) -> Figure:
@@ -170,6 +175,7 @@ def plot_field(
     dpi: float = 100,
     xlabel: str = "x",
     ylabel: str = "z",
+    edges: ArrayLike | None = None,
 ) -> dict[str, Any]:
     """Write a phi(x, z) snapshot to ``path``.
 
@@ -177,14 +183,20 @@ def plot_field(
     the shape matplotlib's ``pcolormesh`` accepts; ``phi`` has shape (nz, nx) (rows are heights).
     The colour scale is fixed to 0..1 (``cmap``, default the rainbow "jet" of the paper's
     figure 2).  ``shocks``: ``{name: (x_line, z_line)}`` drawn as white lines over a black
-    halo (e.g. :func:`exact_overlay`).  Returns ``{"path", "x", "z", "phi", "shocks"}`` read back
-    from the artists.
+    halo (e.g. :func:`exact_overlay`).  ``edges``: segments (m, 2, 2), ``[(x0, z0), (x1, z1)]`` in
+    the axes' coordinates, drawn as thin grey lines (the element edges,
+    ``dgseg.io.series_mesh.element_edges``).  Returns ``{"path", "x", "z", "phi", "shocks",
+    "edges"}`` read back from the artists (``edges`` (0, 2, 2) when none were drawn).
     """
     x, z, phi = (np.asarray(v, dtype=float) for v in (x, z, phi))
     fig = _new_figure(figsize, dpi)
     ax = fig.add_subplot(1, 1, 1)
     mesh = ax.pcolormesh(x, z, phi, cmap=cmap, vmin=0.0, vmax=1.0, shading="auto")
     fig.colorbar(mesh, ax=ax, label=r"$\phi$", ticks=np.linspace(0.0, 1.0, 6))
+    drawn_edges = np.empty((0, 2, 2))
+    if edges is not None and len(edges):
+        lines = ax.add_collection(LineCollection(np.asarray(edges, dtype=float), **_EDGE_STYLE))
+        drawn_edges = np.array(lines.get_segments(), dtype=float).reshape(-1, 2, 2)
     drawn: dict[str, tuple[Array, Array]] = {}
     for name, (xs, zs) in (shocks or {}).items():
         ax.plot(xs, zs, color="k", linewidth=2.6)
@@ -198,4 +210,11 @@ def plot_field(
     ax.set_title(title)
     fig.tight_layout()
     plotted = np.ma.getdata(mesh.get_array()).reshape(phi.shape)
-    return {"path": _save(fig, path, dpi), "x": x, "z": z, "phi": plotted, "shocks": drawn}
+    return {
+        "path": _save(fig, path, dpi),
+        "x": x,
+        "z": z,
+        "phi": plotted,
+        "shocks": drawn,
+        "edges": drawn_edges,
+    }

@@ -244,7 +244,6 @@ def test_paraview_reads_the_adapted_output(adaptive_output):
         ({"mesh.levels": 2, "adapt.every": 0}, "adapt.every"),
         ({"mesh.levels": 2, "adapt.indicator": "magic"}, "adapt.indicator"),
         ({"adapt.refine": 0.001}, "adapt.coarsen"),
-        ({"mesh.levels": 2, "plot.times": [0.1]}, "[plot]"),
     ],
 )
 def test_bad_adapt_keys_are_one_line_errors(changes, key):
