@@ -185,10 +185,16 @@ def column_mesh_edges(steps: list[SeriesStep], times: Array, subcells: int | Non
     return _column_segments(np.array(starts), np.array(ends), runs)
 
 
+def _has_step_meshes(h5_path: Path) -> bool:
+    """Whether a saved step names its own mesh (an adapted run, whatever the case says now)."""
+    with h5py.File(h5_path, "r") as f:
+        return any("mesh" in g.attrs for g in f.get("steps", {}).values())
+
+
 def _plot_dg_fields(case: Case, outdir: Path, plot: dict) -> list[dict[str, Any]]:
     h5 = outdir / f"{case.name}.h5"
     times = _steps(h5)
-    if case.mesh.get("levels", 0) > 0:
+    if case.mesh.get("levels", 0) > 0 or _has_step_meshes(h5):
         return _plot_adapted_fields(case, outdir, plot, h5, times)
     semi = build_semidiscretisation(case)
     per = 2 * (case.solver.order + 1)
@@ -312,7 +318,8 @@ def _plot_exact_field(case: Case, outdir: Path, plot: dict) -> list[dict[str, An
         edges = None
         if mesh:  # the case's mesh over the whole time
             faces = column_faces(*uniform_boxes(case.mesh.nz))
-            edges = _column_segments(np.array([t[0]]), np.array([t[-1]]), [faces])
+            lo_t, hi_t = _time_spans(t)
+            edges = _column_segments(lo_t[:1], hi_t[-1:], [faces])
         res = plot_field(
             outdir / f"{case.name}.png", t, z, phi, xlabel="t", title=case.name, edges=edges
         )

@@ -37,8 +37,22 @@ __all__ = ["exact_overlay", "figure1_data", "plot_field", "plot_figure1"]
 
 _MODEL_STYLE = {"color": "k", "linestyle": "-", "linewidth": 1.8}
 _GT_STYLE = {"color": "tab:blue", "linestyle": "--", "linewidth": 1.5}
-# element edges: neutral on the rainbow map, thin enough that a refined band stays readable
-_EDGE_STYLE = {"colors": "0.15", "linewidths": 0.4, "alpha": 0.8}
+# element edges: neutral on the rainbow map; the width is set by the smallest element on the
+# picture (:func:`_edge_width`), so a refined band shows its elements instead of a dark smear
+_EDGE_STYLE = {"colors": "0.15", "alpha": 0.8}
+_EDGE_WIDTH = (0.1, 0.5)  # points: the thinnest and the widest edge line
+_EDGE_SHARE = 0.15  # of the smallest element's size on the picture
+
+
+def _edge_width(ax, segments: Array, dpi: float) -> float:
+    """Line width (points) for the element edges: ``_EDGE_SHARE`` of the shortest segment as
+    drawn (pixels of the axes after layout), within ``_EDGE_WIDTH``."""
+    box = ax.get_window_extent()
+    (x0, x1), (z0, z1) = ax.get_xlim(), ax.get_ylim()
+    scale = np.array([box.width / abs(x1 - x0), box.height / abs(z1 - z0)])
+    lengths = np.linalg.norm((segments[:, 1] - segments[:, 0]) * scale, axis=1)
+    shortest = float(np.min(lengths[lengths > 0])) if np.any(lengths > 0) else 1.0
+    return float(np.clip(_EDGE_SHARE * shortest * 72.0 / dpi, *_EDGE_WIDTH))
 
 
 def _new_figure(figsize: tuple[float, float], dpi: float) -> Figure:
@@ -194,9 +208,11 @@ def plot_field(
     mesh = ax.pcolormesh(x, z, phi, cmap=cmap, vmin=0.0, vmax=1.0, shading="auto")
     fig.colorbar(mesh, ax=ax, label=r"$\phi$", ticks=np.linspace(0.0, 1.0, 6))
     drawn_edges = np.empty((0, 2, 2))
+    mesh_lines = None
     if edges is not None and len(edges):
-        lines = ax.add_collection(LineCollection(np.asarray(edges, dtype=float), **_EDGE_STYLE))
-        drawn_edges = np.array(lines.get_segments(), dtype=float).reshape(-1, 2, 2)
+        segs = np.asarray(edges, dtype=float)
+        mesh_lines = ax.add_collection(LineCollection(segs, **_EDGE_STYLE), autolim=False)
+        drawn_edges = np.array(mesh_lines.get_segments(), dtype=float).reshape(-1, 2, 2)
     drawn: dict[str, tuple[Array, Array]] = {}
     for name, (xs, zs) in (shocks or {}).items():
         ax.plot(xs, zs, color="k", linewidth=2.6)
@@ -209,6 +225,8 @@ def plot_field(
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     fig.tight_layout()
+    if mesh_lines is not None:  # sized on the final layout
+        mesh_lines.set_linewidth(_edge_width(ax, drawn_edges, dpi))
     plotted = np.ma.getdata(mesh.get_array()).reshape(phi.shape)
     return {
         "path": _save(fig, path, dpi),

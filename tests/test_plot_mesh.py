@@ -20,7 +20,13 @@ from dgseg.dg.adapt import Tree, adapt_tree, uniform_tree
 from dgseg.dg.fields import evaluate
 from dgseg.errors import CaseError
 from dgseg.figures import plot_case
-from dgseg.io.series_mesh import element_boxes, element_edges, read_series_steps
+from dgseg.io.series_mesh import (
+    SeriesStep,
+    element_boxes,
+    element_edges,
+    read_series_steps,
+    sample_2d,
+)
 from dgseg.io.xdmf import XdmfSeriesWriter
 from dgseg.problems import column_case, section_case
 
@@ -308,3 +314,28 @@ def test_bad_plot_mesh_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "plot.mesh" in err
     assert not (tmp_path / "out" / "column-graded-adaptive.h5").exists()
+
+
+def test_samples_on_faces_belong_to_a_cell():
+    """Samples exactly on the faces of an adapted mesh, whose two sides were computed from two
+    elements' corners and differ in the last bits: each is in a cell (no hole in the picture)
+    and takes the field's value."""
+    tree = uniform_tree((10, 5))
+    for _ in range(3):
+        c = tree.corner((0.7, 1.0))
+        tree = adapt_tree(tree, (np.abs(c[:, 1] - 0.3 - 0.5 * c[:, 0]) < 0.1).astype(int), 3)
+    pts, cells = quad_output_mesh(tree, 0.7, 1)
+    step = read_like_writer(pts, cells, tree)
+    lo, hi = tree.corner((0.7, 1.0)), tree.corner((0.7, 1.0)) + tree.size((0.7, 1.0))
+    x = np.unique(np.r_[lo[:, 0], hi[:, 0]])
+    z = np.unique(np.r_[lo[:, 1], hi[:, 1]])
+    phi = sample_2d(step, x, z)
+    X, Z = np.meshgrid(x, z)
+    np.testing.assert_allclose(phi, phi_bilinear(X, Z), rtol=0, atol=1e-13)
+
+
+def read_like_writer(pts: np.ndarray, cells: np.ndarray, tree: Tree) -> SeriesStep:
+    """The step a reader of the layout gets for this mesh (no file needed)."""
+    return SeriesStep(
+        0.0, pts, cells, phi_bilinear(pts[:, 0], pts[:, 1]), tree.level.astype(float), "/mesh"
+    )

@@ -231,11 +231,14 @@ def sample_2d(step: SeriesStep, x: Array, z: Array) -> Array:
     vals = np.empty((step.cells.shape[0], 4))
     np.put_along_axis(vals, corner, step.phi[step.cells], axis=1)
     owner = np.full((z.size, x.size), -1, dtype=np.int64)
-    ix0, ix1 = np.searchsorted(x, lo[:, 0], "left"), np.searchsorted(x, hi[:, 0], "left")
-    iz0, iz1 = np.searchsorted(z, lo[:, 1], "left"), np.searchsorted(z, hi[:, 1], "left")
+    # a cell holds the samples in [lo, hi), both shifted down by the rounding tolerance: the two
+    # sides of a face may differ in the last bits, and a sample on the face must not fall between
+    tol = _scale(lo, hi)
+    ix0, ix1 = np.searchsorted(x, lo[:, 0] - tol), np.searchsorted(x, hi[:, 0] - tol)
+    iz0, iz1 = np.searchsorted(z, lo[:, 1] - tol), np.searchsorted(z, hi[:, 1] - tol)
     # the last row/column of the domain belongs to the cells that end there
-    ix1[hi[:, 0] >= x.max()] = x.size
-    iz1[hi[:, 1] >= z.max()] = z.size
+    ix1[hi[:, 0] >= x.max() - tol] = x.size
+    iz1[hi[:, 1] >= z.max() - tol] = z.size
     for c in np.flatnonzero((ix1 > ix0) & (iz1 > iz0)):
         owner[iz0[c] : iz1[c], ix0[c] : ix1[c]] = c
     c = np.maximum(owner, 0)
