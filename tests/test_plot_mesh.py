@@ -132,6 +132,22 @@ def test_exact_section_draws_the_case_mesh(tmp_path):
     }
 
 
+def test_exact_column_draws_the_case_mesh(tmp_path):
+    doc = copy.deepcopy(column_case(mesh__nz=5).data["_input"])
+    doc.update(kind="exact", name="exact-column-mesh")
+    for key in ("solver", "adapt"):
+        doc.pop(key, None)
+    doc["plot"] = {"mesh": True}
+    case = Case.from_dict(doc)
+    dgseg.run_case(case, tmp_path)
+    (d,) = plot_case(case, tmp_path)
+    e = d["edges"]
+    np.testing.assert_allclose(e[:, 0, 1], np.linspace(0.0, 1.0, 6), atol=1e-15)
+    np.testing.assert_array_equal(e[:, 1, 1], e[:, 0, 1])
+    t = d["x"]  # from the first to the last column of the picture
+    assert np.all(e[:, 0, 0] < t[0]) and np.all(e[:, 1, 0] > t[-1])
+
+
 # ------------------------------------------------------------------------- adapted column
 
 
@@ -339,3 +355,16 @@ def read_like_writer(pts: np.ndarray, cells: np.ndarray, tree: Tree) -> SeriesSt
     return SeriesStep(
         0.0, pts, cells, phi_bilinear(pts[:, 0], pts[:, 1]), tree.level.astype(float), "/mesh"
     )
+
+
+def test_cli_plots_an_adapted_column_with_its_mesh(tmp_path, capsys):
+    """``dgseg run`` on an adaptive column case with ``[plot] mesh = true`` (the refusal of
+    [plot] with levels > 0 is gone): exit 0 and the picture written."""
+    src = (Path(__file__).parents[1] / "cases" / "column-graded-adaptive.toml").read_text()
+    src = src.replace("nz = 20", "nz = 8").replace("levels = 5", "levels = 2")
+    src = src.replace("end = 1.0", "end = 0.2")
+    path = tmp_path / "column-graded-adaptive.toml"
+    path.write_text(src + "\n[plot]\nmesh = true\n")
+    assert main(["run", str(path), "-o", str(tmp_path / "out"), "--quiet"]) == 0
+    assert (tmp_path / "out" / "column-graded-adaptive.png").stat().st_size > 1000
+    assert "column-graded-adaptive.png" in capsys.readouterr().out
