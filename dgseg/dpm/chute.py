@@ -19,6 +19,12 @@ from .mixture import RHO_M, Mixture
 from .system import Contact, Simulation
 
 BASE_RADIUS = 0.5
+# [dpm] base = "monolayer": projected area fraction of the base spheres (random sequential
+# addition in 2-D jams near 0.547, so this is a sparse layer with gaps of about a diameter) and
+# the range of their centres' heights (unsettled: uniform in [-thickness, 0])
+MONOLAYER_COVERAGE = 0.5
+MONOLAYER_THICKNESS = 0.5
+BASES = ("slice", "monolayer")
 
 
 class FillError(ValueError):
@@ -163,6 +169,43 @@ def make_base(
     return base, zwall
 
 
+def make_monolayer(
+    Lx: float,
+    Ly: float,
+    seed: int,
+    *,
+    coverage: float = MONOLAYER_COVERAGE,
+    thickness: float = MONOLAYER_THICKNESS,
+):
+    """Sparse rough base (``[dpm] base = "monolayer"``): ``round(coverage L W / (pi r^2))``
+    mean-diameter spheres (r = 1/2) placed at random without overlaps (random sequential
+    addition, seeded), centres at heights uniform in ``[-thickness, 0]``, not settled: a
+    rougher, sparser base than ``make_base``'s settled slice (about 1.4 centres per unit area
+    in a slice 1.2 diameters thick), with the same top ``z = 0`` of the centres.
+
+    Returns ``(positions, zwall)`` as ``make_base`` does: the flat wall is at the lowest centre
+    minus r, so a flowing particle that finds a gap lands on the wall.
+    """
+    r = BASE_RADIUS
+    n = int(round(coverage * Lx * Ly / (math.pi * r * r)))
+    rad = np.full(n, r)
+    # _rsa keeps the spheres' surfaces in [zlo, zhi]: centres in [-thickness, 0]
+    x, placed = _rsa(rad, float(Lx), float(Ly), -thickness - r, r, seed + 7919, 20000)
+    if placed < n:
+        raise FillError(f"could not place {n} base particles at coverage {coverage:g}")
+    return x, float(x[:, 2].min() - r)
+
+
+def base_for(kind: str, Lx: float, Ly: float, seed: int, *, contact: Contact | None = None):
+    """The rough base ``kind`` (``[dpm] base``): ``"slice"`` (``make_base``, the paper's settled
+    slice) or ``"monolayer"`` (``make_monolayer``). Returns ``(positions, zwall)``."""
+    if kind == "slice":
+        return make_base(Lx, Ly, seed, contact=contact)
+    if kind == "monolayer":
+        return make_monolayer(Lx, Ly, seed)
+    raise ValueError(f"base must be one of {BASES}, not {kind!r}")
+
+
 def build_chute(
     mix: Mixture,
     box,
@@ -176,9 +219,12 @@ def build_chute(
     overlap_limit: float = 0.25,
     fill_packing: float = 0.3,
     base=None,
+    base_mass: float | None = None,
 ):
     """The inclined chute: base (built here unless ``base = (positions, zwall)`` is given) and
-    the bidisperse fill placed at random without overlaps above it, at rest."""
+    the bidisperse fill placed at random without overlaps above it, at rest. ``base_mass``: the
+    base particles' mass in the reduced mass of their contacts (``Simulation``; ``None``: the
+    flowing particle's mass)."""
     Lx, Ly = float(box[0]), float(box[1])
     if base is None:
         base = make_base(Lx, Ly, seed, contact=contact, threads=threads)
@@ -205,4 +251,5 @@ def build_chute(
         threads=threads,
         overlap_limit=overlap_limit,
         sort_by_cell=True,  # locality, and thread chunks that are slabs of the box
+        base_mass=base_mass,
     )

@@ -6,8 +6,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from .chute import Mixture, build_chute, make_base
+from .chute import Mixture, base_for, build_chute
 from .system import Contact
+
+# [dpm] base_mass: the base particles' mass in the reduced mass of the base (and wall) contacts;
+# None: infinitely heavy, so the flowing particle's mass m_i (dgseg's default); "unit": 1, the
+# mean particle mass, as MercuryDPM's driver for TBT14 sets it (m = m_i/(m_i + 1))
+BASE_MASS = {"flowing": None, "unit": 1.0}
 
 
 def mixture(d: dict[str, Any]) -> Mixture:
@@ -19,13 +24,14 @@ def mixture(d: dict[str, Any]) -> Mixture:
 
 def chute(d: dict[str, Any], mix: Mixture, *, threads: int, base=None):
     """The chute of the case for ``mix`` on ``threads`` threads: the rough base (``base``, or
-    ``make_base`` on one thread, so that it is the same for any ``threads``) under the flowing
-    particles placed by ``build_chute``, with the contact law ``dpm.tc``, ``dpm.restitution``,
-    ``dpm.friction``."""
+    ``dpm.base``: ``chute.base_for``, built on one thread, so that it is the same for any
+    ``threads``) under the flowing particles placed by ``build_chute``, with the contact law
+    ``dpm.tc``, ``dpm.restitution``, ``dpm.friction`` and the base mass ``dpm.base_mass``
+    (``BASE_MASS``) in the reduced mass of the base contacts."""
     L, W, _ = d["box"]
     contact = Contact(d["tc"], d["restitution"], d["friction"])
     if base is None:
-        base = make_base(L, W, d["seed"], contact=contact)
+        base = base_for(d.get("base", "slice"), L, W, d["seed"], contact=contact)
     return build_chute(
         mix,
         (L, W),
@@ -37,4 +43,5 @@ def chute(d: dict[str, Any], mix: Mixture, *, threads: int, base=None):
         threads=threads,
         overlap_limit=d["overlap_limit"],
         base=base,
+        base_mass=BASE_MASS[d.get("base_mass", "flowing")],
     )

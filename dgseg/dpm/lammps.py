@@ -10,7 +10,9 @@ datasets of the native engine (``NAME.h5``: time, com_1, com_2, com_bulk, D_com,
 The contact model is the native one (``system.pair_tables``, docs/equations.md section 4): per
 type pair ``pair_style granular`` with ``hooke k_n gamma_n`` (``damping velocity``: the
 coefficient is gamma_n itself, not a multiple of the effective mass, so the reduced mass of the
-native tables, the flowing particle's mass against the base, is kept) and ``tangential
+native tables is kept: against the base, the flowing particle's mass, or ``m_i/(m_i + 1)`` with
+``[dpm] base_mass = "unit"``; the base atoms' own mass in the data file, 1, is never used, since
+they are not integrated) and ``tangential
 linear_history k_t 1 mu`` (``k_t = 2/7 k_n``, tangential damping ``1 x gamma_n``, Coulomb limit
 ``mu |F_n|``); the flat wall is a ``fix wall/gran`` per species with that species' constants
 against the base. Where LAMMPS differs from the native kernel by O(dt) (the tangential spring is
@@ -161,6 +163,15 @@ def deck(
     """The LAMMPS input deck of the resolved case ``d`` with the native engine's contact
     ``tables`` (``coefficients``) and flat wall ``zwall`` (``files``: data, dump)."""
     co = coefficients(tables, d["friction"])
+    against_base = (
+        "the flowing particle's\n# mass against the base"
+        if d.get("base_mass", "flowing") == "flowing"
+        else "base particles of mass 1:\n# m_i/(m_i + 1) against the base, base_mass = unit"
+    )
+    mass_note = (
+        f"# per type pair: k_n, gamma_n from tc and e with the pair's reduced mass ({against_base})"
+        ", k_t = 2/7 k_n, gamma_t = gamma_n, Coulomb friction mu |F_n|"
+    )
     dt = d["dt"]
     nend = int(round(d["end"] / dt))
     nsave = max(1, int(round(d["save_every"] / dt)))
@@ -193,8 +204,7 @@ group base type {BASE_TYPE}
 neighbor {d["skin"]!r} bin
 neigh_modify delay 0 every 1 check yes exclude type {BASE_TYPE} {BASE_TYPE}
 
-# per type pair: k_n, gamma_n from tc and e with the pair's reduced mass (the flowing particle's
-# mass against the base), k_t = 2/7 k_n, gamma_t = gamma_n, Coulomb friction mu |F_n|
+{mass_note}
 pair_style granular
 {pc}
 

@@ -69,6 +69,22 @@ DPM_KEYS: dict[str, Key] = {
     "tc": _number(0.005, 0.0, 0.1, "contact duration", lo_open=True),
     "restitution": _number(0.88, 0.0, 1.0, "normal restitution", lo_open=True),
     "friction": _number(0.5, 0.0, 10.0, "Coulomb friction coefficient"),
+    "base": choice(
+        "slice",
+        "slice",
+        "monolayer",
+        doc="rough base: slice = the paper's settled slice (about 1.4 centres per unit area, "
+        "1.2 diameters thick); monolayer = a sparser unsettled random layer (projected "
+        "coverage 0.5, centres in [-0.5, 0]); docs/dpm.md",
+    ),
+    "base_mass": choice(
+        "flowing",
+        "flowing",
+        "unit",
+        doc="base particles' mass in the reduced mass of base and wall contacts: flowing = "
+        "infinite (m = m_i, the flowing particle's); unit = 1 (m = m_i/(m_i + 1), as "
+        "MercuryDPM's driver for the paper)",
+    ),
     "dt": Key("float", None, **POSITIVE, doc="time step", default_text="tc/50"),
     "end": _number(2000.0, 0.0, 1e6, "end time", lo_open=True),
     "save_every": Key("float", 1.0, **POSITIVE, doc="measurement interval"),
@@ -169,7 +185,7 @@ SWEEP_KEYS: dict[str, Key] = {
         lo=1,
         hi=1024,
         doc="LocalCluster worker processes",
-        default_text="cores / threads",
+        default_text="cores / (threads x mpi)",
     ),
 }
 
@@ -345,8 +361,16 @@ def validate_sweep(doc: Any) -> tuple[str, dict[str, Any], dict[str, Any]]:
             )
         _check_mixture({**d, "size_ratio": s, "density_ratio": r}, "dpm")
     if sw["workers"] is None:
-        sw["workers"] = max(1, (os.cpu_count() or 1) // d["threads"])
+        sw["workers"] = default_workers(d["threads"], d["mpi"])
     return name, sw, d
+
+
+def default_workers(threads: int, mpi: int, cores: int | None = None) -> int:
+    """The sweep's default number of worker processes: each runs one point on ``threads`` numba
+    threads (native) or ``mpi`` LAMMPS ranks, so workers x threads x ranks stays within the
+    ``cores`` (``os.cpu_count()``); at least one."""
+    cores = cores if cores is not None else (os.cpu_count() or 1)
+    return max(1, cores // (max(1, threads) * max(1, mpi)))
 
 
 def sweep_points(sw: dict[str, Any]) -> list[tuple[float, float]]:

@@ -25,9 +25,12 @@ from ..errors import CaseError
 from ..io.outputs import new_summary, output_paths
 from ..io.xdmf import atomic_write_bytes
 from . import linefit, output, plots
-from .params import sweep_points, validate_sweep
+from .params import DPM_KEYS, sweep_points, validate_sweep
 from .run import FILES, simulate
 from .system import BlowUp
+
+# [dpm] keys added after sweeps were run: a stored run without them was computed at the default
+KEYS_ADDED_LATER = ("base", "base_mass")
 
 WAIT_POLL = 0.2  # seconds between looks at the sweep's futures
 
@@ -160,7 +163,10 @@ def run_sweep_case(
             want = json.loads(
                 json.dumps(output.jsonable({**d, "size_ratio": s, "density_ratio": r, "seed": k}))
             )
-            if res.get("case", {}).get("dpm") != want:
+            stored = dict(res.get("case", {}).get("dpm") or {})
+            for key in KEYS_ADDED_LATER:  # a run written before these keys existed had them
+                stored.setdefault(key, DPM_KEYS[key].default)  # at their defaults
+            if stored != want:
                 raise CaseError(
                     "output",
                     str(p),

@@ -32,7 +32,9 @@ def pair_tables(species_mass, tc: float, restitution: float):
     """Spring and dashpot constants ``(KN, GN, KT, GT)`` as (S, S) arrays for species masses
     ``species_mass`` (index 0 is the fixed base and the flat wall: give it ``inf``).
 
-    Per pair, with the reduced mass m (the flowing particle's mass against the base/wall):
+    Per pair, with the reduced mass m (the flowing particle's mass against the base/wall when
+    index 0 is ``inf``; ``m_i m_0/(m_i + m_0)`` when a finite base mass ``m_0`` is given, as
+    MercuryDPM's driver for TBT14 does with ``m_0 = 1``; ``[dpm] base_mass``):
     ``gamma_n = -2 m ln(e) / tc``, ``k_n = m ((pi/tc)^2 + (gamma_n / (2 m))^2)``,
     ``k_t = 2/7 k_n``, ``gamma_t = gamma_n``. Every pair then has contact duration tc and normal
     restitution e.
@@ -107,7 +109,9 @@ class Simulation:
 
     ``x, rad, density, species`` describe all particles; those with ``species == 0`` are fixed
     (the rough base) and are moved to the end of the arrays. Species 1, 2, ... must each have one
-    particle mass (the pair constants are per species pair).
+    particle mass (the pair constants are per species pair). ``base_mass``: the mass of the
+    fixed particles (and the flat wall) in the reduced mass of their contacts; ``None``:
+    infinitely heavy, so the flowing particle's own mass (``pair_tables``).
     """
 
     def __init__(
@@ -128,6 +132,7 @@ class Simulation:
         threads: int = 1,
         overlap_limit: float = 0.25,
         sort_by_cell: bool = False,
+        base_mass: float | None = None,
     ):
         contact = contact or Contact()
         x = np.array(x, dtype=float).reshape(-1, 3)
@@ -155,6 +160,10 @@ class Simulation:
                 if not np.allclose(ms, ms[0], rtol=1e-12):
                     raise ValueError(f"species {s} has particles of different mass")
                 smass[s] = ms[0]
+        if base_mass is not None:
+            # the base stays fixed; this mass enters only the reduced mass of its contacts (and
+            # of the flat wall's, which share index 0 of the tables): [dpm] base_mass = "unit"
+            smass[0] = float(base_mass)
         self.species_mass = smass
         self.contact = contact
         self.KN, self.GN, self.KT, self.GT = pair_tables(smass, contact.tc, contact.restitution)
