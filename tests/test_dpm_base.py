@@ -322,3 +322,37 @@ def test_a_lammps_sweep_on_all_cores_of_ranks_gets_one_worker():
     assert sw["workers"] == 1 and sw["workers"] * d["mpi"] <= cores
     doc["dpm"]["mpi"] = 1
     assert validate_sweep(doc)[1]["workers"] == cores
+
+
+# -- sweeps stored before these keys ---------------------------------------------------------
+
+
+def test_a_sweep_resumes_points_stored_before_the_base_keys_existed(tmp_path, capsys):
+    """A point's JSON written before ``base`` and ``base_mass`` existed (its case has neither)
+    was computed at their defaults: a resumed sweep keeps it; one asking for another base does
+    not mix it in."""
+    import json
+
+    from dgseg.dpm import run_sweep_case
+
+    doc = {
+        "name": "sw",
+        "kind": "sweep",
+        "sweep": {"size_ratios": [1.25], "density_ratios": [1.0], "workers": 1},
+        "dpm": {"box": [6.0, 4.0, 3.0], "end": 0.5, "save_every": 0.1, "snapshot_every": 0.5},
+    }
+    run_sweep_case(doc, tmp_path, quiet=True)
+    point = tmp_path / "sw" / "s1.25-r1.json"
+    old = json.loads(point.read_text())
+    del old["case"]["dpm"]["base"], old["case"]["dpm"]["base_mass"]
+    point.write_text(json.dumps(old))
+    summary = json.loads((tmp_path / "sw.json").read_text())
+    summary["complete"] = False
+    (tmp_path / "sw.json").write_text(json.dumps(summary))
+    capsys.readouterr()
+    run_sweep_case(doc, tmp_path, quiet=False)
+    assert "1 done, 0 to run" in capsys.readouterr().out
+    (tmp_path / "sw.json").write_text(json.dumps(summary))
+    doc["dpm"]["base_mass"] = "unit"
+    with pytest.raises(CaseError, match="other"):
+        run_sweep_case(doc, tmp_path, quiet=True)
