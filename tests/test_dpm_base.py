@@ -356,3 +356,41 @@ def test_a_sweep_resumes_points_stored_before_the_base_keys_existed(tmp_path, ca
     doc["dpm"]["base_mass"] = "unit"
     with pytest.raises(CaseError, match="other"):
         run_sweep_case(doc, tmp_path, quiet=True)
+
+
+# -- the study script -------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_the_line_study_runs_and_resumes(tmp_path):
+    """benchmarks/dpm_line_study.py --quick on two variants: a complete results file with one
+    run per (variant, point), the difference from the defaults, the run-length windows; a
+    --resume with the same settings runs nothing again."""
+    import json
+    import subprocess
+    import sys
+
+    script = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "dpm_line_study.py"
+    cmd = [sys.executable, str(script), "--quick", "--outdir", str(tmp_path), "--variants"]
+    cmd += ["slice-flowing-H10", "slice-unit-H10"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stdout + p.stderr
+    data = json.loads((tmp_path / "dpm_line_study_quick.json").read_text())
+    assert data["complete"] and data["quick"] and len(data["runs"]) == 4
+    assert {(x["variant"], x["base_mass"]) for x in data["runs"]} == {
+        ("slice-flowing-H10", "flowing"),
+        ("slice-unit-H10", "unit"),
+    }
+    for x in data["runs"]:
+        assert x["status"] == "completed" and len(x["by_length"]) == 3
+        assert x["by_length"][-1]["D_com"] == x["late"]["D_com"]
+        assert math.isfinite(x["late"]["D_com"]) and "saturated" in x["late"]["saturation"]
+    rows = {(r["variant"], tuple(r["case"])): r for r in data["table"]}
+    for (v, case), r in rows.items():
+        if v == "slice-unit-H10":
+            ref = rows[("slice-flowing-H10", case)]
+            assert r["minus_reference"] == pytest.approx(r["mean"] - ref["mean"], abs=1e-15)
+    p = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0 and "4 done before" in p.stdout, p.stdout + p.stderr
+    again = json.loads((tmp_path / "dpm_line_study_quick.json").read_text())
+    assert again["runs"] == data["runs"] and again["resumed_runs"] == 4
