@@ -370,11 +370,12 @@ def _resolve_adapt(data: dict[str, Any]) -> None:
         return  # a given [adapt] is checked, and unused: levels = 0 is the uniform mesh
     if data["kind"] != "dg":
         raise CaseError("mesh.levels", levels, "only for kind = 'dg' (0 otherwise)")
-    if data["scene"] != "z" or data["time"]["mode"] != "transient":
+    steady = data["time"]["mode"] == "steady"  # the x-march adapts its psi mesh
+    if not steady and (data["scene"] != "z" or data["time"]["mode"] != "transient"):
         raise CaseError(
             "mesh.levels",
             levels,
-            "adaptive meshes are available for scene 'z' (time-dependent) so far; use 0",
+            "adaptive meshes are available for scene 'z' and the steady mode so far; use 0",
         )
     if data["solver"]["limiter"] == "subcell":
         raise CaseError(

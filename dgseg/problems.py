@@ -374,3 +374,80 @@ def section_shock_lines(case: dgseg.Case, res: dgseg.Result) -> dict[str, Any]:
         "x_s": x_s,
         "x_s_exact": sol.x_s,
     }
+
+
+# ---------------------------------------------------------------------------- the x-march itself
+
+
+def l1_error_march(case: dgseg.Case, m: Any, n: int = 8, solution: Solution | None = None) -> float:
+    """int |phi_h - phi| dx dz of an x-march (``dgseg.runs.steady.March``) itself, before its
+    projection onto the case's 2-D mesh: at every station the psi mesh it was on (uniform or
+    adapted), n midpoints per psi element, each weighted by the z-length of its sub-interval
+    (psi -> z by the case's linear shear, TBT14 (3.10)); in x the Gauss rule of the stations
+    (``steady.x_quadrature``).  The oracle defaults to :func:`section_exact`."""
+    from dgseg.runs.steady import station_values
+
+    sol = section_exact(case) if solution is None else solution
+    vel = LinearShear(case.flow.alpha)
+    nqx = m.x.size // case.mesh.nx
+    _, wx = np.polynomial.legendre.leggauss(nqx)
+    wx = np.tile(0.5 * wx * case.mesh.length / case.mesh.nx, case.mesh.nx)
+    s = np.arange(n + 1) / n
+    total = 0.0
+    for k, x in enumerate(m.x):
+        faces = m.trees[k].corner()[:, 0] if m.trees is not None else m.march.faces[:-1]
+        faces = np.append(faces, 1.0)
+        edges = (faces[:-1, None] + np.diff(faces)[:, None] * s[None, :]).ravel()
+        edges = np.unique(edges)
+        mid = 0.5 * (edges[:-1] + edges[1:])
+        dz = np.diff(vel.z_of_psi(edges))
+        one = _station(m, k)
+        phi_h = station_values(one, mid)[0]
+        total += wx[k] * float((np.abs(phi_h - sol.phi(np.full_like(mid, x), mid)) * dz).sum())
+    return total
+
+
+def _station(m: Any, k: int) -> Any:
+    """The march ``m`` restricted to its station k (for :func:`l1_error_march`)."""
+    import dataclasses
+
+    if m.trees is None:
+        return dataclasses.replace(m, x=m.x[k : k + 1], states=m.states[k : k + 1])
+    return dataclasses.replace(m, x=m.x[k : k + 1], states=[m.states[k]], trees=[m.trees[k]])
+
+
+def section_march(
+    levels: int | None,
+    p: int = 1,
+    limiter: str = "venkat",
+    nx: int = 20,
+    nz: int = 10,
+    refine: int = 1,
+    psi_mesh: str = "uniform",
+) -> tuple[Any, float, float]:
+    """The x-march of :func:`section_error`'s section (alpha = 0.5, steady mode) alone:
+    ``levels`` > 0 on the psi mesh adapted from ``refine * nz`` equal elements
+    (``steady.march_x_adaptive``), ``None`` on the fixed ``psi_mesh`` of ``refine * nz``
+    elements (``steady.march_x``).  Returns (march, :func:`l1_error_march`, CPU seconds of the
+    march)."""
+    from dgseg.runs.steady import march_x, march_x_adaptive, x_quadrature
+
+    case = section_case(
+        flow__alpha=0.5,
+        mesh__nx=nx,
+        mesh__nz=nz,
+        solver__order=p,
+        solver__limiter=limiter,
+        time__mode="steady",
+        mesh__levels=levels or 0,
+        adapt__every=2,  # the [adapt] defaults, also at levels = 0 (an unrefined adapted march)
+    )
+    semi = build_semidiscretisation(case)
+    _, _, xs = x_quadrature(semi, max(p + 2, 3))
+    c0 = time.process_time()
+    if levels is None:
+        m = march_x(case, semi, xs, psi_mesh=psi_mesh, refine=refine)
+    else:
+        m = march_x_adaptive(case, semi, xs, refine=refine, levels=levels)
+    cpu = time.process_time() - c0
+    return m, l1_error_march(case, m), cpu

@@ -40,8 +40,10 @@ from typing import Any
 import numpy as np
 
 from ..case import Case
-from ..dg.callbacks import ProgressCallback, StationsCallback, admissibility_check
-from ..dg.fields import eval_basis_1d, eval_basis_2d, mass, output_mesh, phi_range
+from ..dg.adapt import Tree
+from ..dg.adaptive_march import AdaptivePsiMarch1D, PsiStations, evaluate_on_tree
+from ..dg.callbacks import AdaptCallback, ProgressCallback, StationsCallback, admissibility_check
+from ..dg.fields import eval_basis_1d, eval_basis_2d, initial_adapted, mass, output_mesh, phi_range
 from ..dg.limiters import bounds_limiter
 from ..dg.marching import PsiMarch1D, graded_faces, mapped_faces, uniform_faces
 from ..dg.semidiscretisation import Section2D
@@ -51,7 +53,14 @@ from ..errors import CaseError
 from ..io.outputs import Result, element_counts, new_summary, prepare_outdir, write_summary
 from ..io.progress import Progress
 from ..io.xdmf import XdmfSeriesWriter
-from .compose import build_semidiscretisation, inflow_profile, limiter_for, with_subcell
+from .compose import (
+    build_semidiscretisation,
+    inflow_profile,
+    limiter_for,
+    make_limiter,
+    with_subcell,
+)
+from .transient import adapt_marks
 
 Array = np.ndarray
 
@@ -63,9 +72,9 @@ GRADED_FLOOR = 8  # graded mesh: no element shorter than 1 / (GRADED_FLOOR * n) 
 class March:
     """A finished x-march: the psi discretisation, the states at the stations and counters."""
 
-    march: PsiMarch1D
+    march: PsiMarch1D | AdaptivePsiMarch1D
     x: Array  # (nst,) stations (the Gauss points in x of the 2-D mesh), ascending
-    states: Array  # (nst, n, nb) coefficients at the stations
+    states: Array | list[Array]  # (nst, n, nb) at the stations; adapted: one (n_k, nb) each
     U_end: Array  # (n, nb) coefficients at x = length
     dx: float
     steps: int
@@ -73,6 +82,9 @@ class March:
     wall: float
     flux_in: float
     flux_out: float
+    trees: list[Tree] | None = None  # adapted march: the psi mesh of every station
+    elements_max: int = 0  # adapted march: most psi elements at once, and their DOFs
+    dofs_max: int = 0
 
 
 def psi_discretisation(
@@ -178,6 +190,104 @@ def march_x(
     )
 
 
+def adaptive_psi_discretisation(
+    case: Case, semi: Section2D, refine: int = 1, levels: int | None = None
+) -> AdaptivePsiMarch1D:
+    """The psi discretisation of an adapted march (``dg/adaptive_march.py``): a binary tree
+    over ``refine * nz`` equal psi elements, halved up to ``levels`` (default
+    ``case.mesh.levels``) times; same flux, S and degree as :func:`psi_discretisation`."""
+    if refine < 1:
+        raise ValueError(f"refine must be a positive integer, got {refine}")
+    L = case.mesh.get("levels", 0) if levels is None else levels
+    tables = tables_1d(semi.tables.p)
+    n = semi.nz * refine
+    if semi.S_of_z is None:
+        return AdaptivePsiMarch1D(tables, n, L, semi.flux, S=semi.S)
+    S_of_z, z_of_psi = semi.S_of_z, semi.velocity.z_of_psi
+    return AdaptivePsiMarch1D(tables, n, L, semi.flux, S_of_psi=lambda psi: S_of_z(z_of_psi(psi)))
+
+
+def march_x_adaptive(
+    case: Case,
+    semi: Section2D,
+    stations: Array,
+    *,
+    refine: int = 1,
+    levels: int | None = None,
+    quiet: bool = True,
+) -> March:
+    """:func:`march_x` on an adapted psi mesh (``[mesh] levels``, ``[adapt]``).
+
+    The inflow profile is projected on a mesh refined for it (``fields.initial_adapted``: up
+    to ``levels`` rounds of projecting and refining where the indicator asks), then the march
+    adapts every ``adapt.every`` x-steps (``AdaptCallback``, steps counted from x = 0) with the
+    indicator and thresholds of ``[adapt]`` (``runs.transient.adapt_marks``, as the column).
+    The step is that of the finest element the tree may hold (``dg/adaptive_march.py``); the
+    state and its mesh are kept at every station.
+    """
+    march = adaptive_psi_discretisation(case, semi, refine, levels)
+    phi_in = inflow_profile(case)
+    z_of_psi = semi.velocity.z_of_psi
+    marks = adapt_marks(case)
+    U0 = initial_adapted(march, lambda psi: phi_in(z_of_psi(psi)), marks)
+    limit = make_limiter(case, march)  # thresholds per element, read from the current mesh
+    limit(U0)
+    flux_in = march.flux_integral(U0)
+    dx = case.solver.cfl * step_factor(case.solver.integrator, march.tables.p) * march.stable_dx()
+    if not math.isfinite(dx):  # no segregation: phi(x, psi) = phi_in(psi)
+        dx = case.mesh.length
+    rec = PsiStations(march, stations)
+    # stations first (each kept state on the tree it is kept with), then the adaptation
+    adapt_cb = AdaptCallback(march, marks, case.adapt.every, math.inf)  # counts x-steps
+    callbacks: list[Callback] = [rec, adapt_cb]
+    if not quiet:
+        callbacks.append(ProgressCallback(Progress(case.mesh.length, label="x")))
+    t0 = time.perf_counter()
+    final = integrate(
+        U0,
+        0.0,
+        case.mesh.length,
+        dx,
+        march.rhs,
+        limit,
+        case.solver.integrator,
+        callbacks,
+        admissible=admissibility_check(march.means, case.solver.limiter),
+    )
+    wall = time.perf_counter() - t0
+    if len(rec.states) != len(stations):
+        raise RuntimeError(f"march recorded {len(rec.states)} of {len(stations)} stations")
+    return March(
+        march=march,
+        x=np.asarray(stations, dtype=float),
+        states=rec.states,
+        U_end=final.U,
+        dx=dx,
+        steps=final.step,
+        rhs_evaluations=final.rhs_evaluations,
+        wall=wall,
+        flux_in=flux_in,
+        flux_out=march.flux_integral(final.U),
+        trees=rec.trees,
+        elements_max=march.elements_max,
+        dofs_max=adapt_cb.dofs_max,
+    )
+
+
+def station_values(m: March, psi: Array) -> Array:
+    """phi of the march at every station and the points psi, (nst, npts)."""
+    if m.trees is None:
+        mar = m.march
+        j = np.clip(np.searchsorted(mar.faces, psi, side="right") - 1, 0, mar.n - 1)
+        X = np.clip((psi - mar.psi0[j]) / mar.h[j], 0.0, 1.0)
+        V1 = eval_basis_1d(mar.tables.p, X)  # (npts, nb1)
+        return np.einsum("pb,spb->sp", V1, m.states[:, j, :])
+    p = m.march.tables.p
+    return np.stack(
+        [evaluate_on_tree(tr, U, p, psi) for tr, U in zip(m.trees, m.states, strict=True)]
+    )
+
+
 def x_quadrature(semi: Section2D, nqx: int) -> tuple[Array, Array, Array]:
     """Gauss points and weights on [0, 1] and the physical stations (nx * nqx,), ascending."""
     sx, wx = gauss(nqx)
@@ -199,11 +309,7 @@ def project_to_section(
     sz, wz = gauss(nqz)
     z = (semi.z0[:, None] + semi.hz * sz[None, :]).ravel()  # (nz * nqz,)
     psi = semi.velocity.psi(z)
-    mar = m.march
-    j = np.clip(np.searchsorted(mar.faces, psi, side="right") - 1, 0, mar.n - 1)
-    X = np.clip((psi - mar.psi0[j]) / mar.h[j], 0.0, 1.0)
-    V1 = eval_basis_1d(mar.tables.p, X)  # (npts, nb1)
-    vals = np.einsum("pb,spb->sp", V1, m.states[:, j, :])  # (nst, npts)
+    vals = station_values(m, psi)  # (nst, npts)
     f = vals.reshape(semi.nx, nqx, semi.nz, nqz).transpose(2, 0, 1, 3)
     f = f.reshape(semi.nz, semi.nx, nqx * nqz)
     V2 = eval_basis_2d(t.p, np.repeat(sx, nqz), np.tile(sz, nqx))
@@ -212,6 +318,35 @@ def project_to_section(
     if limit:
         bounds_limiter(U, t)
     return U
+
+
+def adaptive_summary(m: March) -> dict[str, Any]:
+    """The JSON keys of an adapted march: the psi mesh at x = length (``psi_elements``), the
+    most psi elements and DOFs at once over the march, the psi elements at every station and
+    the deepest level reached.  ``elements_final``/``elements_max``/``dofs_max`` stay those of
+    the 2-D output mesh (what the XDMF file holds)."""
+    return {
+        "psi_mesh": "adaptive",
+        "psi_elements_max": int(m.elements_max),
+        "psi_dofs_max": int(m.dofs_max),
+        "psi_elements_per_station": [int(t.n) for t in m.trees],
+        "psi_level_max": int(max(int(t.level.max()) for t in m.trees)),
+    }
+
+
+def adaptive_raw(m: March) -> dict[str, Array]:
+    """The adapted march in the raw step: the stations' states one after the other
+    (``march_coefficients``, (sum n_k, nb)), station k's rows ``march_offsets[k]`` to
+    ``march_offsets[k + 1]``, and their trees (``march_tree_level``, ``march_tree_index``, in
+    the same rows; ``dg.adapt.Tree`` over ``march_tree_n0`` equal psi elements)."""
+    counts = np.array([t.n for t in m.trees])
+    return {
+        "march_coefficients": np.concatenate(m.states),
+        "march_offsets": np.concatenate([[0], np.cumsum(counts)]),
+        "march_tree_n0": np.asarray(m.trees[0].n0),
+        "march_tree_level": np.concatenate([t.level for t in m.trees]),
+        "march_tree_index": np.concatenate([t.index for t in m.trees]),
+    }
 
 
 def residual_2d(semi: Section2D, U: Array) -> float:
@@ -246,7 +381,11 @@ def run_steady(
     semi = build_semidiscretisation(case)
     p = semi.tables.p
     sx, wx, xs = x_quadrature(semi, nqx or max(p + 2, 3))
-    m = march_x(case, semi, xs, psi_mesh=psi_mesh, refine=refine, quiet=quiet)
+    adaptive = case.mesh.get("levels", 0) > 0
+    if adaptive:
+        m = march_x_adaptive(case, semi, xs, refine=refine, quiet=quiet)
+    else:
+        m = march_x(case, semi, xs, psi_mesh=psi_mesh, refine=refine, quiet=quiet)
     U = project_to_section(semi, m, sx, wx, nqz, limit=case.solver.limiter != "none")
     lo, hi = phi_range(semi, U)
     scale = max(abs(m.flux_in), 1e-300)
@@ -281,21 +420,16 @@ def run_steady(
         "stations": int(xs.size),
         **element_counts(semi.ndofs // semi.tables.nb, semi.tables.nb),
     }
+    if adaptive:
+        summary |= adaptive_summary(m)
     if write:
         omesh = output_mesh(semi, case.output.subcells)
         writer = XdmfSeriesWriter(
             outdir, case.name, omesh.points, omesh.cells, attrs={"dgseg": summary["version"]}
         )
-        writer.write_step(
-            0.0,
-            {"phi": omesh.values(U)},
-            {
-                "coefficients": U,
-                "psi_faces": m.march.faces,
-                "march_x": m.x,
-                "march_coefficients": m.states,
-            },
-        )
+        raw = {"coefficients": U, "psi_faces": m.march.faces, "march_x": m.x}
+        raw |= adaptive_raw(m) if adaptive else {"march_coefficients": m.states}
+        writer.write_step(0.0, {"phi": omesh.values(U)}, raw)
     summary["wall_time"] = time.perf_counter() - start
     if write:
         write_summary(paths["json"], summary)
