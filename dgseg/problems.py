@@ -416,6 +416,26 @@ def _station(m: Any, k: int) -> Any:
     return dataclasses.replace(m, x=m.x[k : k + 1], states=[m.states[k]], trees=[m.trees[k]])
 
 
+def march_error(
+    case: dgseg.Case, levels: int | None, refine: int = 1, psi_mesh: str = "uniform"
+) -> tuple[Any, float, float]:
+    """The x-march of a homogeneous-inflow steady ``case`` alone: ``levels`` (>= 0) on the psi
+    mesh adapted from ``refine * nz`` equal elements (``steady.march_x_adaptive``; the case
+    needs an ``[adapt]`` table), ``None`` on the fixed ``psi_mesh`` of ``refine * nz`` elements
+    (``steady.march_x``).  Returns (march, :func:`l1_error_march`, CPU seconds of the march)."""
+    from dgseg.runs.steady import march_x, march_x_adaptive, x_quadrature
+
+    semi = build_semidiscretisation(case)
+    _, _, xs = x_quadrature(semi, max(case.solver.order + 2, 3))
+    c0 = time.process_time()
+    if levels is None:
+        m = march_x(case, semi, xs, psi_mesh=psi_mesh, refine=refine)
+    else:
+        m = march_x_adaptive(case, semi, xs, refine=refine, levels=levels)
+    cpu = time.process_time() - c0
+    return m, l1_error_march(case, m), cpu
+
+
 def section_march(
     levels: int | None,
     p: int = 1,
@@ -424,16 +444,12 @@ def section_march(
     nz: int = 10,
     refine: int = 1,
     psi_mesh: str = "uniform",
+    alpha: float = 0.5,
 ) -> tuple[Any, float, float]:
-    """The x-march of :func:`section_error`'s section (alpha = 0.5, steady mode) alone:
-    ``levels`` > 0 on the psi mesh adapted from ``refine * nz`` equal elements
-    (``steady.march_x_adaptive``), ``None`` on the fixed ``psi_mesh`` of ``refine * nz``
-    elements (``steady.march_x``).  Returns (march, :func:`l1_error_march`, CPU seconds of the
-    march)."""
-    from dgseg.runs.steady import march_x, march_x_adaptive, x_quadrature
-
+    """:func:`march_error` on :func:`section_error`'s section (basal slip ``alpha``, steady
+    mode, ``[adapt]`` defaults) on nx x nz elements of degree p with ``limiter``."""
     case = section_case(
-        flow__alpha=0.5,
+        flow__alpha=alpha,
         mesh__nx=nx,
         mesh__nz=nz,
         solver__order=p,
@@ -442,12 +458,4 @@ def section_march(
         mesh__levels=levels or 0,
         adapt__every=2,  # the [adapt] defaults, also at levels = 0 (an unrefined adapted march)
     )
-    semi = build_semidiscretisation(case)
-    _, _, xs = x_quadrature(semi, max(p + 2, 3))
-    c0 = time.process_time()
-    if levels is None:
-        m = march_x(case, semi, xs, psi_mesh=psi_mesh, refine=refine)
-    else:
-        m = march_x_adaptive(case, semi, xs, refine=refine, levels=levels)
-    cpu = time.process_time() - c0
-    return m, l1_error_march(case, m), cpu
+    return march_error(case, levels, refine, psi_mesh)

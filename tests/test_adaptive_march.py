@@ -50,19 +50,30 @@ def test_levels_zero_march_is_the_uniform_march(study):
 
 def test_error_falls_as_levels_grow_at_fewer_dofs(study):
     """The L1 error of the march against the exact steady section (TBT14 section 3.1.3) falls
-    like the finest h (shocks: order about 1), within 25 % of the uniform psi mesh of the same
-    finest h, which holds more elements than the adapted mesh ever does."""
+    like the finest h (shocks: order about 1), within 5 % of the uniform psi mesh of the same
+    finest h (measured: the same to 3 digits), which holds more elements than the adapted mesh
+    ever does."""
     errs = [study[L][0][1] for L in LEVELS]
     orders = observed_orders([2.0**-L for L in LEVELS], errs)
     assert np.all(orders > 0.75), (errs, orders)
     for L in LEVELS[1:]:
         (ada, e_ada), (uni, e_uni) = study[L]
-        assert e_ada < 1.25 * e_uni, (L, e_ada, e_uni)
+        assert e_ada < 1.05 * e_uni, (L, e_ada, e_uni)
         assert ada.dofs_max < uni.march.ndofs, (L, ada.dofs_max, uni.march.ndofs)
         assert max(tr.level.max() for tr in ada.trees) == L  # the shocks reach the finest level
     # far fewer elements than the uniform mesh at the deepest level
     (ada, _), (uni, _) = study[LEVELS[-1]]
     assert ada.elements_max < 0.5 * uni.march.n
+
+
+def test_initial_mesh_is_refined_where_the_first_steps_make_shocks():
+    """Homogeneous inflow: flat data, but shocks start at both walls at x = 0; by the first
+    station (a few x-steps) the wall elements are at the finest level, and few others are
+    refined (the grading of 2:1 balance)."""
+    m, _, _ = section_march(3)
+    tree = m.trees[0]
+    assert tree.level[0] == 3 and tree.level[-1] == 3
+    assert tree.n < 40
 
 
 def test_flux_balance_and_bounds(study):

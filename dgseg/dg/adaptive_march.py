@@ -103,6 +103,49 @@ class AdaptivePsiMarch1D(AdaptiveColumn1D):
         return np.ascontiguousarray((vals * wf) @ V @ t.Minv)
 
 
+def initial_march_mesh(
+    march: AdaptivePsiMarch1D,
+    f_of_psi: Callable[[Array], Array],
+    marks: Callable[[AdaptivePsiMarch1D, Array], Array],
+    step: Callable[[Array, float], Array],
+    fraction: float,
+    limit: Callable[[Array], int] | None = None,
+) -> Array:
+    """The inflow data on a mesh refined where they need it *and where the first x-steps make
+    shocks*; ``march`` is left on that mesh.
+
+    With homogeneous inflow the data are flat and every indicator is zero at x = 0, but shocks
+    start at both walls at once (TBT14 section 3.1.3: ``psi1(0) = 0``, ``psi2(0) = 1``).  Refining
+    from the data alone (``fields.initial_adapted``) would start the march on the coarse mesh,
+    and reach the finest level near the walls only after ``levels`` adaptations, which made the
+    L1 error of the first stations 10x that of the uniform mesh of the same finest h (figure
+    2(a), levels = 5 on 10 elements).  So each of up to ``levels`` rounds refines (never
+    coarsens) where ``marks`` asks for the projected data or for the state after one trial step
+    ``step(U, dx)`` of ``dx = fraction * h / max|S F'|`` with the smallest element h of the
+    current mesh (the step of that mesh, so that a new shock shows its full jump in the means
+    after one step on any level), then projects the data on the new mesh.
+    """
+    U = march.project(f_of_psi)
+    if limit is not None:
+        limit(U)
+    for _ in range(march.levels):
+        if march.wave_speed == 0.0:
+            break
+        dx = fraction * float(march.h.min()) / march.wave_speed
+        m = np.maximum(marks(march, U), marks(march, step(U.copy(), dx)))
+        m = np.maximum(m, 0)
+        if not m.any():
+            break
+        before = march.tree
+        march.adapt(m, U)
+        if march.tree is before:  # everything marked is at the finest level already
+            break
+        U = march.project(f_of_psi)
+        if limit is not None:
+            limit(U)
+    return U
+
+
 def evaluate_on_tree(tree: Tree, U: Array, p: int, psi: Array) -> Array:
     """Point values at psi of the coefficients ``U`` on the leaves of ``tree`` (shape kept; a
     point on a face takes the element above it)."""

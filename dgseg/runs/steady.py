@@ -41,14 +41,19 @@ import numpy as np
 
 from ..case import Case
 from ..dg.adapt import Tree
-from ..dg.adaptive_march import AdaptivePsiMarch1D, PsiStations, evaluate_on_tree
+from ..dg.adaptive_march import (
+    AdaptivePsiMarch1D,
+    PsiStations,
+    evaluate_on_tree,
+    initial_march_mesh,
+)
 from ..dg.callbacks import AdaptCallback, ProgressCallback, StationsCallback, admissibility_check
-from ..dg.fields import eval_basis_1d, eval_basis_2d, initial_adapted, mass, output_mesh, phi_range
+from ..dg.fields import eval_basis_1d, eval_basis_2d, mass, output_mesh, phi_range
 from ..dg.limiters import bounds_limiter
 from ..dg.marching import PsiMarch1D, graded_faces, mapped_faces, uniform_faces
 from ..dg.semidiscretisation import Section2D
-from ..dg.tables import gauss, tables_1d
-from ..dg.timestepping import Callback, integrate, step_factor
+from ..dg.tables import cfl_coefficient, gauss, tables_1d
+from ..dg.timestepping import Callback, integrate, ssp_step, step_factor
 from ..errors import CaseError
 from ..io.outputs import Result, element_counts, new_summary, prepare_outdir, write_summary
 from ..io.progress import Progress
@@ -218,8 +223,8 @@ def march_x_adaptive(
 ) -> March:
     """:func:`march_x` on an adapted psi mesh (``[mesh] levels``, ``[adapt]``).
 
-    The inflow profile is projected on a mesh refined for it (``fields.initial_adapted``: up
-    to ``levels`` rounds of projecting and refining where the indicator asks), then the march
+    The inflow profile is projected on a mesh refined for it and for the shocks the first
+    x-steps make (``adaptive_march.initial_march_mesh``: up to ``levels`` rounds), then the march
     adapts every ``adapt.every`` x-steps (``AdaptCallback``, steps counted from x = 0) with the
     indicator and thresholds of ``[adapt]`` (``runs.transient.adapt_marks``, as the column).
     The step is that of the finest element the tree may hold (``dg/adaptive_march.py``); the
@@ -229,9 +234,16 @@ def march_x_adaptive(
     phi_in = inflow_profile(case)
     z_of_psi = semi.velocity.z_of_psi
     marks = adapt_marks(case)
-    U0 = initial_adapted(march, lambda psi: phi_in(z_of_psi(psi)), marks)
     limit = make_limiter(case, march)  # thresholds per element, read from the current mesh
-    limit(U0)
+    scheme = case.solver.integrator
+    fraction = (
+        case.solver.cfl * step_factor(scheme, march.tables.p) * cfl_coefficient(march.tables.p)
+    )
+
+    def trial(U: Array, dx: float) -> Array:
+        return ssp_step(U, dx, march.rhs, limit, scheme)[0]
+
+    U0 = initial_march_mesh(march, lambda psi: phi_in(z_of_psi(psi)), marks, trial, fraction, limit)
     flux_in = march.flux_integral(U0)
     dx = case.solver.cfl * step_factor(case.solver.integrator, march.tables.p) * march.stable_dx()
     if not math.isfinite(dx):  # no segregation: phi(x, psi) = phi_in(psi)
