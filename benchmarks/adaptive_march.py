@@ -1,0 +1,187 @@
+"""The steady mode's adapted psi march against uniform psi meshes and the FV peer.
+
+    python benchmarks/adaptive_march.py [--quick] [--no-peer]
+
+The problem is figure 2(a) on the short section of ``dgseg.problems.SECTION`` (homogeneous
+inflow, simple shear alpha = 0, length 1.4, p = 1, the smooth limiter; the x-z problem of
+``benchmarks/work_precision.py``), marched in x (``[time] mode = "steady"``):
+
+* ``adaptive``: ``levels = 0..6`` on a base of 10 equal psi elements (``[adapt]`` defaults),
+  ``dgseg.runs.steady.march_x_adaptive``;
+* ``uniform``: the fixed march (``march_x``) on 10 * 2^L equal psi elements (the finest h of
+  level L), and ``graded`` (the default psi mesh of the steady mode) on as many rows.
+
+The error is the L1 error of the march itself against the exact steady state (TBT14 section
+3.1.3), ``dgseg.problems.l1_error_march``: the psi columns at the stations (the 60 Gauss points
+in x of a 20-element x mesh), before any projection onto an output mesh.  The cost is the CPU
+time of the march (``time.process_time``, one thread), medians of alternating repeats.  The
+peer (``benchmarks/peer/pyclaw_peer.py``, PyClaw, second-order FV, time stepping from the fill
+to the steady state) runs in the same process on uniform grids, with the pointwise L1 error of
+its cell values (``error_pointwise`` of ``work_precision.py``).
+
+Writes ``benchmarks/results/adaptive_march.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import _common  # noqa: I001  (pins BLAS threads before numpy is imported; this checkout first)
+
+import dgseg
+from dgseg.problems import section_case, section_march
+
+BASE = 10  # psi elements of the base mesh (and of the uniform mesh at level 0)
+NX = 20  # x elements whose Gauss points are the stations
+
+
+def measure(levels: int, repeats: int, graded_max: int) -> dict:
+    """One level: adaptive, uniform and graded marches, alternating, medians of CPU times."""
+    runs: dict[str, list] = {"adaptive": [], "uniform": [], "graded": []}
+    for _ in range(repeats):
+        runs["adaptive"].append(section_march(levels, nx=NX, nz=BASE, alpha=0.0))
+        runs["uniform"].append(section_march(None, nx=NX, nz=BASE, alpha=0.0, refine=2**levels))
+        if levels <= graded_max:
+            runs["graded"].append(
+                section_march(None, nx=NX, nz=BASE, alpha=0.0, refine=2**levels, psi_mesh="graded")
+            )
+    row: dict = {"levels": levels, "finest_elements": BASE * 2**levels}
+    for name, rs in runs.items():
+        if not rs:
+            row[name] = None
+            continue
+        m, err, _ = rs[-1]
+        entry = {
+            "l1_error": err,
+            "cpu": statistics.median(r[2] for r in rs),
+            "steps": m.steps,
+            "flux_balance": abs(m.flux_out - m.flux_in) / m.flux_in,
+        }
+        if name == "adaptive":
+            entry |= {
+                "elements_final": m.march.n,
+                "elements_max": m.elements_max,
+                "dofs_max": m.dofs_max,
+                "level_max": int(max(t.level.max() for t in m.trees)),
+            }
+        else:
+            entry |= {"elements": m.march.n, "dofs": m.march.ndofs}
+        row[name] = entry
+    return row
+
+
+def peer_rows(meshes: list[tuple[int, int]]) -> list[dict]:
+    """The PyClaw peer on uniform grids (``work_precision.run_xz_peer``)."""
+    import work_precision
+
+    out = []
+    for nx, nz in meshes:
+        r = work_precision.run_xz_peer(nx, nz)
+        out.append({k: r[k] for k in ("nx", "nz", "cpu", "wall", "error", "error_pointwise")})
+        out[-1]["steady"] = r["steady"]
+        print(f"peer {nx} x {nz}: L1 {r['error_pointwise']:.2e}, {r['cpu']:.2f} s", flush=True)
+    return out
+
+
+def whole_run(levels: int) -> float:
+    """CPU seconds of the whole ``dgseg.run`` of the adapted steady mode (march, projection onto
+    the case's NX x BASE output mesh, summary; not written)."""
+    case = section_case(
+        mesh__nx=NX, mesh__nz=BASE, time__mode="steady", mesh__levels=levels, adapt__every=2
+    )
+    c0 = time.process_time()
+    dgseg.run(case, write=False, quiet=True)
+    return time.process_time() - c0
+
+
+def against_peer(rows: list[dict], peer: list[dict]) -> list[dict]:
+    """For every peer grid: the cheapest adapted march at least as accurate, and the ratios of
+    CPU times (peer over march, and peer over the whole run of :func:`whole_run`)."""
+    out = []
+    for pr in peer:
+        ok = [r for r in rows if r["adaptive"]["l1_error"] <= pr["error_pointwise"]]
+        if not ok:
+            out.append({"peer": f"{pr['nx']}x{pr['nz']}", "levels": None})
+            continue
+        best = min(ok, key=lambda r: r["adaptive"]["cpu"])
+        run_cpu = statistics.median(whole_run(best["levels"]) for _ in range(3))
+        out.append(
+            {
+                "peer": f"{pr['nx']}x{pr['nz']}",
+                "peer_l1": pr["error_pointwise"],
+                "peer_cpu": pr["cpu"],
+                "levels": best["levels"],
+                "march_l1": best["adaptive"]["l1_error"],
+                "march_cpu": best["adaptive"]["cpu"],
+                "speedup": pr["cpu"] / best["adaptive"]["cpu"],
+                "run_cpu": run_cpu,
+                "speedup_run": pr["cpu"] / run_cpu,
+            }
+        )
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="levels 0..2, one repeat, no peer")
+    ap.add_argument("--no-peer", action="store_true")
+    ap.add_argument("--levels", type=int, default=6)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--outdir", default=None)
+    args = ap.parse_args()
+    top = 2 if args.quick else args.levels
+    repeats = 1 if args.quick else args.repeats
+    section_march(1, nx=NX, nz=BASE, alpha=0.0)  # compile the kernels outside the timings
+    rows = []
+    for L in range(top + 1):
+        rows.append(measure(L, repeats, graded_max=5))
+        a, u = rows[-1]["adaptive"], rows[-1]["uniform"]
+        print(
+            f"L = {L}: adaptive L1 {a['l1_error']:.3e} {a['cpu']:.3f} s "
+            f"({a['elements_final']}/{a['elements_max']} el.) | uniform {BASE * 2**L}: "
+            f"L1 {u['l1_error']:.3e} {u['cpu']:.3f} s",
+            flush=True,
+        )
+    peer = [] if (args.quick or args.no_peer) else peer_rows([(80, 40), (160, 80), (320, 160)])
+    data = {
+        "benchmark": "adaptive_march",
+        "description": __doc__,
+        "quick": args.quick,
+        **_common.record(),
+        "base_elements": BASE,
+        "stations": 3 * NX,
+        "rows": rows,
+        "peer": peer,
+        "against_peer": against_peer(rows, peer) if peer else [],
+    }
+    cols = [
+        ("levels", "L", "{}"),
+        ("a_l1", "adaptive L1", "{:.2e}"),
+        ("a_cpu", "CPU s", "{:.3f}"),
+        ("a_el", "elements (max)", "{}"),
+        ("u_n", "uniform n", "{}"),
+        ("u_l1", "uniform L1", "{:.2e}"),
+        ("u_cpu", "CPU s", "{:.3f}"),
+    ]
+    flat = [
+        {
+            "levels": r["levels"],
+            "a_l1": r["adaptive"]["l1_error"],
+            "a_cpu": r["adaptive"]["cpu"],
+            "a_el": f"{r['adaptive']['elements_final']} ({r['adaptive']['elements_max']})",
+            "u_n": r["uniform"]["elements"],
+            "u_l1": r["uniform"]["l1_error"],
+            "u_cpu": r["uniform"]["cpu"],
+        }
+        for r in rows
+    ]
+    print(_common.table(flat, cols))
+    for c in data["against_peer"]:
+        print(c)
+    print(_common.write_json("adaptive_march", data, args.outdir, args.quick))
+
+
+if __name__ == "__main__":
+    main()
