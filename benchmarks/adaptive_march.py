@@ -29,9 +29,10 @@ import statistics
 import time
 
 import _common  # noqa: I001  (pins BLAS threads before numpy is imported; this checkout first)
+import numpy as np
 
 import dgseg
-from dgseg.problems import section_case, section_march
+from dgseg.problems import _station, l1_error_march, section_case, section_march
 
 BASE = 10  # psi elements of the base mesh (and of the uniform mesh at level 0)
 NX = 20  # x elements whose Gauss points are the stations
@@ -83,6 +84,62 @@ def peer_rows(meshes: list[tuple[int, int]]) -> list[dict]:
         out[-1]["steady"] = r["steady"]
         print(f"peer {nx} x {nz}: L1 {r['error_pointwise']:.2e}, {r['cpu']:.2f} s", flush=True)
     return out
+
+
+def bagnold_rows(top: int) -> dict:
+    """Figure 2(e) parameters (Bagnold velocity and shear rate, M = 0.1, length 4, homogeneous
+    inflow; no exact solution): the adapted march on 15 equal psi elements against the uniform
+    and graded marches of the same finest h, all measured against a reference march (uniform
+    psi mesh of 15 * 64 elements, as in ``tests/test_bagnold.py``) at the same stations."""
+    from dgseg.runs.compose import build_semidiscretisation
+    from dgseg.runs.steady import march_x, march_x_adaptive, station_values, x_quadrature
+
+    case = section_case(
+        flow__velocity="bagnold",
+        flow__shear_rate="bagnold",
+        flow__M=0.1,
+        flow__S=None,
+        flow__alpha=None,
+        mesh__length=4.0,
+        mesh__nx=40,
+        mesh__nz=15,
+        time__mode="steady",
+        adapt__every=2,
+    )
+    semi = build_semidiscretisation(case)
+    _, _, xs = x_quadrature(semi, 3)
+    ref = march_x(case, semi, xs, psi_mesh="uniform", refine=64)
+
+    class Reference:
+        def phi(self, x, psi):
+            k = int(np.argmin(np.abs(ref.x - np.ravel(x)[0])))
+            return station_values(_station(ref, k), psi)[0]
+
+    rows = []
+    for L in range(top + 1):
+        c = case.replace({"mesh.levels": L})
+        row: dict = {"levels": L, "finest_elements": 15 * 2**L}
+        for name in ("adaptive", "uniform", "graded"):
+            c0 = time.process_time()
+            if name == "adaptive":
+                m = march_x_adaptive(c, semi, xs, levels=L)
+            else:
+                m = march_x(c, semi, xs, psi_mesh=name, refine=2**L)
+            cpu = time.process_time() - c0
+            row[name] = {
+                "l1_difference": l1_error_march(c, m, solution=Reference()),
+                "cpu": cpu,
+                "steps": m.steps,
+                "elements": m.march.n,
+                "elements_max": m.elements_max or m.march.n,
+            }
+        rows.append(row)
+        print(
+            f"bagnold L = {L}: "
+            + ", ".join(f"{k} {row[k]['l1_difference']:.2e}" for k in ("adaptive", "uniform")),
+            flush=True,
+        )
+    return {"reference_elements": ref.march.n, "rows": rows}
 
 
 def whole_run(levels: int) -> float:
@@ -144,6 +201,7 @@ def main() -> None:
             f"L1 {u['l1_error']:.3e} {u['cpu']:.3f} s",
             flush=True,
         )
+    bagnold = bagnold_rows(1 if args.quick else 5)
     peer = [] if (args.quick or args.no_peer) else peer_rows([(80, 40), (160, 80), (320, 160)])
     data = {
         "benchmark": "adaptive_march",
@@ -153,6 +211,7 @@ def main() -> None:
         "base_elements": BASE,
         "stations": 3 * NX,
         "rows": rows,
+        "bagnold": bagnold,
         "peer": peer,
         "against_peer": against_peer(rows, peer) if peer else [],
     }

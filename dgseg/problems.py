@@ -36,7 +36,7 @@ import dgseg
 from dgseg.dg.fields import project_initial
 from dgseg.dg.timestepping import integrate
 from dgseg.exact import HomogeneousInflow, Solution, column_shocks, column_solution, field_xz
-from dgseg.physics import LinearShear, SegregationFlux
+from dgseg.physics import LinearShear, SegregationFlux, make_velocity
 from dgseg.runs.compose import build_semidiscretisation, make_limiter
 
 Array = NDArray[np.float64]
@@ -383,12 +383,13 @@ def l1_error_march(case: dgseg.Case, m: Any, n: int = 8, solution: Solution | No
     """int |phi_h - phi| dx dz of an x-march (``dgseg.runs.steady.March``) itself, before its
     projection onto the case's 2-D mesh: at every station the psi mesh it was on (uniform or
     adapted), n midpoints per psi element, each weighted by the z-length of its sub-interval
-    (psi -> z by the case's linear shear, TBT14 (3.10)); in x the Gauss rule of the stations
-    (``steady.x_quadrature``).  The oracle defaults to :func:`section_exact`."""
+    (psi -> z by the case's velocity profile, TBT14 (3.10) for the linear shear); in x the
+    Gauss rule of the stations (``steady.x_quadrature``).  The oracle defaults to
+    :func:`section_exact`; any object with ``phi(x, psi)`` will do."""
     from dgseg.runs.steady import station_values
 
     sol = section_exact(case) if solution is None else solution
-    vel = LinearShear(case.flow.alpha)
+    vel = make_velocity(case.flow.velocity, case.flow.get("alpha", 0.0))
     nqx = m.x.size // case.mesh.nx
     _, wx = np.polynomial.legendre.leggauss(nqx)
     wx = np.tile(0.5 * wx * case.mesh.length / case.mesh.nx, case.mesh.nx)
