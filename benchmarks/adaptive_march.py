@@ -86,11 +86,16 @@ def peer_rows(meshes: list[tuple[int, int]]) -> list[dict]:
     return out
 
 
+#: lower thresholds of the jump indicator for the Bagnold section, whose field is mostly smooth
+TIGHT = {"adapt.refine": 0.002, "adapt.coarsen": 0.0005}
+
+
 def bagnold_rows(top: int) -> dict:
     """Figure 2(e) parameters (Bagnold velocity and shear rate, M = 0.1, length 4, homogeneous
-    inflow; no exact solution): the adapted march on 15 equal psi elements against the uniform
-    and graded marches of the same finest h, all measured against a reference march (uniform
-    psi mesh of 15 * 64 elements, as in ``tests/test_bagnold.py``) at the same stations."""
+    inflow; no exact solution): the adapted march on 15 equal psi elements (``[adapt]``
+    defaults, and :data:`TIGHT`) against the uniform and graded marches of the same finest h,
+    all measured against a reference march (uniform psi mesh of 15 * 64 elements, as in
+    ``tests/test_bagnold.py``) at the same stations."""
     from dgseg.runs.compose import build_semidiscretisation
     from dgseg.runs.steady import march_x, march_x_adaptive, station_values, x_quadrature
 
@@ -119,10 +124,12 @@ def bagnold_rows(top: int) -> dict:
     for L in range(top + 1):
         c = case.replace({"mesh.levels": L})
         row: dict = {"levels": L, "finest_elements": 15 * 2**L}
-        for name in ("adaptive", "uniform", "graded"):
+        for name in ("adaptive", "adaptive_tight", "uniform", "graded"):
             c0 = time.process_time()
             if name == "adaptive":
                 m = march_x_adaptive(c, semi, xs, levels=L)
+            elif name == "adaptive_tight":  # thresholds 10x lower (TIGHT)
+                m = march_x_adaptive(c.replace(TIGHT), semi, xs, levels=L)
             else:
                 m = march_x(c, semi, xs, psi_mesh=name, refine=2**L)
             cpu = time.process_time() - c0

@@ -523,6 +523,36 @@ def subcell_table(d: dict) -> list[str]:
 
 
 # (document, results files, row builder): every row the builder makes must be in the document
+def adaptive_march_table(d: dict) -> list[str]:
+    """docs/steady.md's table of the adapted psi march against uniform and graded psi meshes."""
+    out = []
+    for r in d["rows"]:
+        a, u, g = r["adaptive"], r["uniform"], r["graded"]
+        graded = f"{g['l1_error']:.2e} | {g['cpu']:.3f}" if g else "- | -"
+        out.append(
+            f"| {r['levels']} | {a['l1_error']:.2e} | {a['cpu']:.3f} "
+            f"| {a['elements_final']} ({a['elements_max']}) | {r['finest_elements']} "
+            f"| {u['l1_error']:.2e} | {u['cpu']:.3f} | {graded} |"
+        )
+    return out
+
+
+def adaptive_march_bagnold_table(d: dict) -> list[str]:
+    """docs/steady.md's table of the adapted march on the Bagnold section."""
+    out = []
+    for r in d["bagnold"]["rows"]:
+        a, u, g, t = r["adaptive"], r["uniform"], r["graded"], r["adaptive_tight"]
+        out.append(
+            f"| {r['levels']} | {a['l1_difference']:.2e} | {a['cpu']:.3f} "
+            f"| {a['elements']} ({a['elements_max']}) "
+            f"| {t['l1_difference']:.2e} | {t['cpu']:.3f} | {t['elements']} ({t['elements_max']}) "
+            f"| {r['finest_elements']} "
+            f"| {u['l1_difference']:.2e} | {u['cpu']:.3f} "
+            f"| {g['l1_difference']:.2e} | {g['cpu']:.3f} |"
+        )
+    return out
+
+
 TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("README.md", ("stability.json",), stability_table),
     ("docs/performance.md", ("time_to_answer.json",), time_to_answer_table),
@@ -534,6 +564,8 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/performance.md", ("work_precision.json",), crossover_table),
     ("docs/steady.md", ("fig2_routes.json",), routes_table),
     ("docs/numerics.md", ("adaptive_column.json",), adaptive_column_table),
+    ("docs/steady.md", ("adaptive_march.json",), adaptive_march_table),
+    ("docs/steady.md", ("adaptive_march.json",), adaptive_march_bagnold_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
