@@ -553,6 +553,26 @@ def adaptive_march_bagnold_table(d: dict) -> list[str]:
     return out
 
 
+def adaptive_march_peer_table(d: dict) -> list[str]:
+    """docs/steady.md's table of the adapted march against the FV peer."""
+    return [
+        f"| {c['peer'].replace('x', ' x ')} | {c['peer_l1']:.2e} | {c['peer_cpu']:.2f} "
+        f"| {c['levels']} | {c['march_l1']:.2e} | {c['march_cpu']:.3f} | {c['speedup']:.1f} "
+        f"| {c['run_cpu']:.3f} | {c['speedup_run']:.1f} |"
+        for c in d["against_peer"]
+    ]
+
+
+def _am_row(levels: int) -> Callable[[dict], dict]:
+    """The row of adaptive_march.json for one level."""
+    return lambda d: next(r for r in d["rows"] if r["levels"] == levels)
+
+
+def _am_peer(mesh: str) -> Callable[[dict], dict]:
+    """The entry of adaptive_march.json's ``against_peer`` for one peer grid."""
+    return lambda d: next(c for c in d["against_peer"] if c["peer"] == mesh)
+
+
 TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("README.md", ("stability.json",), stability_table),
     ("docs/performance.md", ("time_to_answer.json",), time_to_answer_table),
@@ -566,6 +586,7 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/numerics.md", ("adaptive_column.json",), adaptive_column_table),
     ("docs/steady.md", ("adaptive_march.json",), adaptive_march_table),
     ("docs/steady.md", ("adaptive_march.json",), adaptive_march_bagnold_table),
+    ("docs/steady.md", ("adaptive_march.json",), adaptive_march_peer_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
@@ -630,6 +651,7 @@ BAG_3772AF6 = "git:3772af6:benchmarks/results/fig2_bagnold.json"
 STEADY_DOC = "docs/steady.md"
 NUMERICS = "docs/numerics.md"
 INTEG = "integrators.json"
+AM = "adaptive_march.json"
 
 
 def _integ(problem: str, p: int, integrator: str, dt: str = "global") -> str:
@@ -1093,6 +1115,47 @@ CLAIMS: list[Claim] = [
         "One adaptation costs {} us on {} elements",
         V("adaptive_column.json", lambda d: 1e6 * d["adaptation_seconds"], "{:.0f}"),
         V("adaptive_column.json", "adaptation_elements", "{}"),
+    ),
+    # docs/steady.md section 6: the adapted psi march (benchmarks/adaptive_march.py)
+    C(
+        STEADY_DOC,
+        "(at L = 6: {} at x = length and {} at most, against {}) and takes less CPU time, {}x "
+        "less at L = 6",
+        V(AM, lambda d: _am_row(6)(d)["adaptive"]["elements_final"], "{}"),
+        V(AM, lambda d: _am_row(6)(d)["adaptive"]["elements_max"], "{}"),
+        V(AM, lambda d: _am_row(6)(d)["uniform"]["elements"], "{}"),
+        V(
+            AM,
+            lambda d: _am_row(6)(d)["uniform"]["cpu"] / _am_row(6)(d)["adaptive"]["cpu"],
+            "{:.1f}",
+        ),
+    ),
+    C(
+        STEADY_DOC,
+        "{}x at the peer's 320 x 160, {}x for the whole steady run",
+        V(AM, lambda d: _am_peer("320x160")(d)["speedup"], "{:.0f}"),
+        V(AM, lambda d: _am_peer("320x160")(d)["speedup_run"], "{:.0f}"),
+    ),
+    C(
+        STEADY_DOC,
+        "L = 4 the uniform psi mesh of the same finest h takes {}x the adapted march's time",
+        V(
+            AM,
+            lambda d: _am_row(4)(d)["uniform"]["cpu"] / _am_row(4)(d)["adaptive"]["cpu"],
+            "{:.1f}",
+        ),
+    ),
+    C(
+        STEADY_DOC,
+        "march with low thresholds at L = 5 and takes {}x its CPU time",
+        V(
+            AM,
+            lambda d: (
+                d["bagnold"]["rows"][4]["graded"]["cpu"]
+                / d["bagnold"]["rows"][5]["adaptive_tight"]["cpu"]
+            ),
+            "{:.1f}",
+        ),
     ),
     # docs/numerics.md, Time: the schemes and the local step (benchmarks/integrators.py)
     C(
