@@ -1132,6 +1132,12 @@ CLAIMS: list[Claim] = [
     ),
     C(
         STEADY_DOC,
+        "{} after {} x-steps at L = 6 (benchmark)",
+        V(AM, lambda d: _am_row(6)(d)["adaptive"]["flux_balance"], "{:.1e}"),
+        V(AM, lambda d: _am_row(6)(d)["adaptive"]["steps"], "{}"),
+    ),
+    C(
+        STEADY_DOC,
         "{}x at the peer's 320 x 160, {}x for the whole steady run",
         V(AM, lambda d: _am_peer("320x160")(d)["speedup"], "{:.0f}"),
         V(AM, lambda d: _am_peer("320x160")(d)["speedup_run"], "{:.0f}"),
