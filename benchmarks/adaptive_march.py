@@ -19,12 +19,13 @@ peer (``benchmarks/peer/pyclaw_peer.py``, PyClaw, second-order FV, time stepping
 to the steady state) runs in the same process on uniform grids, with the pointwise L1 error of
 its cell values (``error_pointwise`` of ``work_precision.py``).
 
-Writes ``benchmarks/results/adaptive_march.json``.
+Writes ``benchmarks/results/adaptive_march.json`` and ``adaptive_march.png`` (work-precision).
 """
 
 from __future__ import annotations
 
 import argparse
+import pathlib
 import statistics
 import time
 
@@ -187,6 +188,27 @@ def against_peer(rows: list[dict], peer: list[dict]) -> list[dict]:
     return out
 
 
+def plot(data: dict, path) -> None:
+    """Work-precision: L1 error against CPU time, the marches per level and the peer."""
+    plt = _common.matplotlib_agg()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for name, style in (("adaptive", "o-"), ("uniform", "s--"), ("graded", "^:")):
+        pts = [(r[name]["cpu"], r[name]["l1_error"]) for r in data["rows"] if r[name]]
+        if pts:
+            ax.loglog(*zip(*pts, strict=True), style, label=f"march, {name} psi mesh")
+    if data["peer"]:
+        pts = [(r["cpu"], r["error_pointwise"]) for r in data["peer"]]
+        ax.loglog(*zip(*pts, strict=True), "kx-", label="PyClaw peer, time stepping")
+    ax.set_xlabel("CPU time, one thread [s]")
+    ax.set_ylabel("L1 error against the exact steady state")
+    ax.set_title("figure 2(a) section, steady state, p = 1")
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="levels 0..2, one repeat, no peer")
@@ -194,7 +216,16 @@ def main() -> None:
     ap.add_argument("--levels", type=int, default=6)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--outdir", default=None)
+    ap.add_argument("--plot-only", action="store_true", help="redraw the PNG from the JSON")
     args = ap.parse_args()
+    if args.plot_only:
+        import json
+
+        src = _common.RESULTS if args.outdir is None else args.outdir
+        name = f"adaptive_march{'_quick' if args.quick else ''}"
+        data = json.loads((pathlib.Path(src) / f"{name}.json").read_text())
+        plot(data, _common.png_path("adaptive_march", args.outdir, args.quick))
+        return
     top = 2 if args.quick else args.levels
     repeats = 1 if args.quick else args.repeats
     section_march(1, nx=NX, nz=BASE, alpha=0.0)  # compile the kernels outside the timings
@@ -246,7 +277,9 @@ def main() -> None:
     print(_common.table(flat, cols))
     for c in data["against_peer"]:
         print(c)
-    print(_common.write_json("adaptive_march", data, args.outdir, args.quick))
+    png = _common.png_path("adaptive_march", args.outdir, args.quick)
+    plot(data, png)
+    print(_common.write_json("adaptive_march", data, args.outdir, args.quick), png)
 
 
 if __name__ == "__main__":

@@ -170,3 +170,30 @@ def test_steady_levels_with_subcell_is_refused():
     with pytest.raises(CaseError) as e:
         section_case(time__mode="steady", mesh__levels=2, solver__limiter="subcell")
     assert "mesh.levels" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_benchmark_quick_mode(tmp_path):
+    """``benchmarks/adaptive_march.py --quick`` runs and writes its JSON and PNG; the errors in
+    it fall with the levels and the adapted march holds fewer elements than the uniform one."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "adaptive_march.py"
+    res = subprocess.run(
+        [sys.executable, str(script), "--quick", "--outdir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
+    assert res.returncode == 0, res.stdout + res.stderr
+    data = json.loads((tmp_path / "adaptive_march_quick.json").read_text())
+    assert (tmp_path / "adaptive_march_quick.png").stat().st_size > 1000
+    errs = [r["adaptive"]["l1_error"] for r in data["rows"]]
+    assert len(errs) == 3 and errs[0] > errs[1] > errs[2]
+    last = data["rows"][-1]
+    assert last["adaptive"]["elements_max"] < last["uniform"]["elements"]
+    assert all(r["adaptive"]["flux_balance"] < 1e-12 for r in data["rows"])
+    assert len(data["bagnold"]["rows"]) == 2 and data["provenance"]["command"]
