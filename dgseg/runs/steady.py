@@ -25,6 +25,13 @@ flux, conserved by the march), ``mass_initial = mass_final`` is ``int phi dx dz`
 projection and ``boundary_inflow = 0`` (no time elapses), so a transient ``--restart`` from a
 steady output keeps a consistent balance; ``steady_rate`` is None (no time step) and
 ``residual_2d`` the mean |d phi/dt| of the 2-D scheme at the projection.
+
+With ``[mesh] levels > 0`` the march runs on an adapted psi mesh (:func:`march_x_adaptive`,
+``dg/adaptive_march.py``, ``docs/steady.md`` section 6): a binary tree over ``nz`` equal psi
+elements, refined where the ``[adapt]`` indicator sees the shocks (points in psi) and coarsened
+behind them as x advances.  Each station is projected from its own mesh; the raw step adds every
+station's state and tree (:func:`adaptive_raw`) and the JSON the psi element counts
+(:func:`adaptive_summary`).  ``levels = 0`` takes the fixed psi meshes above, unchanged.
 """
 
 from __future__ import annotations
