@@ -90,6 +90,38 @@ def test_flux_balance_and_bounds(study):
         assert v.min() >= -1e-14 and v.max() <= 1.0 + 1e-14
 
 
+def test_graded_inflow_error_falls_with_levels():
+    """Normally graded inflow (an expansion fan and two shocks; oracle
+    ``dgseg.exact.GradedInflow``): the adapted march's error falls with the levels and stays
+    within 5 % of the uniform psi mesh of the same finest h (measured: the same to 3 digits up
+    to L = 3, where the fan is still refined almost everywhere: 75 elements at most against 80)."""
+    from dgseg.exact import steady_solution
+    from dgseg.physics import SegregationFlux
+    from dgseg.problems import l1_error_march, march_error
+
+    errs = []
+    for L in (0, 1, 2, 3):
+        case = section_case(
+            flow__alpha=0.5,
+            mesh__nx=20,
+            mesh__nz=10,
+            mesh__length=2.0,
+            inflow__kind="normally-graded",
+            time__mode="steady",
+            mesh__levels=L,
+            adapt__every=2,
+        )
+        sol = steady_solution(case.S, SegregationFlux(case.k), case.inflow.phi0, case.inflow.kind)
+        m, _, _ = march_error(case, L)
+        mu, _, _ = march_error(case, None, refine=2**L)
+        e, eu = l1_error_march(case, m, solution=sol), l1_error_march(case, mu, solution=sol)
+        assert e < 1.05 * eu, (L, e, eu)
+        assert abs(m.flux_out - m.flux_in) <= 1e-12 * m.flux_in
+        errs.append(e)
+    orders = observed_orders([1.0, 0.5, 0.25, 0.125], errs)
+    assert np.all(orders > 0.75), (errs, orders)
+
+
 @pytest.mark.parametrize("p", [0, 2])
 def test_other_degrees_keep_flux_and_bounds(p):
     """p = 0 and p = 2 (the children of a p = 2 parent need the bounds limiter after transfer)."""
