@@ -1,0 +1,479 @@
+"""Scene ``xz`` on an adapted mesh (``[mesh] levels = L > 0``): the section of ``Section2D`` on
+the leaves of a 2:1 balanced quadtree (``dg.adapt``), with hanging faces.
+
+The semidiscretisation is that of :class:`dgseg.dg.semidiscretisation.Section2D` (TBT14 (2.9)
+with v = w = 0: upwinding of ``u phi`` on the x-faces, the exact Godunov flux of ``-S F(phi)``
+on the z-faces, the same :class:`Boundaries` as data: inflow data as the exterior trace at
+x = 0, free outflow at x = L, walls at z = 0 and 1), with elements of their own sizes
+``hx_e x hz_e``.  The affine map of an element scales its volume term by ``hz_e`` (x part) and
+``hx_e`` (z part) and its mass matrix by ``hx_e hz_e``, so every element uses the reference
+tables of ``tables.py``.
+
+Hanging faces.  On a 2:1 balanced quadtree a face is either shared by two leaves of one level
+or is the whole face of a fine leaf and one half of a face of a coarse one
+(``adapt.face_neighbours`` lists each such half once).  On every face the numerical flux is
+evaluated once, at the Gauss points of the *fine* face; the coarse side's trace there is its
+polynomial evaluated at those points (exact: the trace is a polynomial, no projection), and
+both sides lift the same flux values with the same weights, the coarse side once per half.
+So the flux leaving one element enters the other exactly, and the mass is conserved to
+round-off (what a mortar with an L2 projection of the traces (Kopriva 1996, Trixi.jl's
+mortars) also gives; with the traces evaluated at the fine points the projection is not needed,
+because the coarse trace is exactly representable there).  The coarse side integrates the flux
+times its test functions over each half with the ``p + 2`` point Gauss rule of that half, which
+is as accurate as the rule of a full face.
+
+Implementation: the traces of every element on its four sides at three point sets (the whole
+side and its lower and upper halves) are one matrix product, ``U @ T.T`` with ``T`` of shape
+(12 nf, nb); each face picks its two rows; the lifting is one sparse matrix (faces to element
+sides, rebuilt with the mesh) and one matrix product back.  numpy only: the fused numba kernels
+of ``Section2D`` assume the structured mesh.
+
+Limiters (per element, thresholds from each element's own sizes): ``bounds`` (Zhang & Shu),
+``tvb`` and ``venkat`` on the x and z Legendre moments against the mean differences to every
+face neighbour (a coarse element with two fine neighbours on a side takes the stricter bound
+of the two, which is the minmod/Venkatakrishnan bound against each neighbouring mean), the
+inflow data as the neighbour of the elements at x = 0, as in ``limiters.py``; then ``bounds``.
+
+Time step: set by the smallest element the tree may hold, ``hx_min = L / (nx 2^levels)``,
+``hz_min = 1 / (nz 2^levels)``, for the whole run (as the adaptive column; fixed steps also
+make the adaptation schedule the same in a run and its restart).
+
+Indicators: ``jump`` (the largest jump of the element mean to a face neighbour's; a shock keeps
+its full height at every level, so it is refined to the deepest one) and ``modal`` (the largest
+amplitude of the highest Legendre mode in x or z; ``jump`` at p = 0).
+:func:`marks_from_indicator_2d` refines above ``refine`` and the face neighbours of those
+elements, and coarsens below ``coarsen`` away from them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.polynomial import legendre
+
+from ..physics import FluxModel, VelocityProfile
+from .adapt import Tree, adapt_solution, face_neighbours, locate, uniform_tree
+from .limiters import LIMITERS, bounds_limiter
+from .riemann import godunov_flux, upwind_flux
+from .semidiscretisation import Boundaries, _at_points, _S_sup
+from .tables import Tables2D, _quad_element, cfl_coefficient, eval_basis, gauss
+
+Array = np.ndarray
+
+# sides of an element and the three point sets on a side (whole, lower half, upper half)
+WEST, EAST, SOUTH, NORTH = 0, 1, 2, 3
+WHOLE, LOWER, UPPER = 0, 1, 2
+
+
+def _basis_2d(p: int, X: Array, Z: Array) -> Array:
+    return eval_basis(_quad_element, p, np.vstack([X, Z]))[0]
+
+
+def side_tables(t: Tables2D) -> Array:
+    """(12, nf, nb): the basis on side ``s`` at the face points of point set ``k`` (row
+    ``3 s + k``): the whole side (``t.TW`` etc.), its lower and its upper half."""
+    s = t.sf
+    sets = (s, 0.5 * s, 0.5 + 0.5 * s)
+    zeros, ones = np.zeros_like(s), np.ones_like(s)
+    rows = []
+    for side in (WEST, EAST, SOUTH, NORTH):
+        for a in sets:
+            if side == WEST:
+                rows.append(_basis_2d(t.p, zeros, a))
+            elif side == EAST:
+                rows.append(_basis_2d(t.p, ones, a))
+            elif side == SOUTH:
+                rows.append(_basis_2d(t.p, a, zeros))
+            else:
+                rows.append(_basis_2d(t.p, a, ones))
+    return np.array(rows)
+
+
+@dataclass
+class AdaptiveSection2D:
+    """Scene ``xz`` on the leaves of a quadtree over ``nx x nz`` coarse elements, up to
+    ``levels`` halvings (module docstring).  Coefficients: shape (elements, nb), leaves sorted
+    by lower corner, z slow (on the uniform tree of level 0 this is ``Section2D``'s order)."""
+
+    tables: Tables2D
+    nx: int
+    nz: int
+    length: float
+    levels: int
+    flux: FluxModel
+    velocity: VelocityProfile
+    phi_in: object = None
+    S: float | None = None
+    S_of_z: object = None
+    boundaries: Boundaries | None = None
+    tree: Tree | None = None
+    D: float = field(default=0.0, init=False)  # no diffusion on adapted meshes (case.py)
+    elements_max: int = field(default=0, init=False)
+
+    def __post_init__(self) -> None:
+        if (self.phi_in is None) == (self.boundaries is None):
+            raise ValueError("give exactly one of phi_in (the chute's inflow) and boundaries")
+        if self.boundaries is None:
+            self.boundaries = Boundaries.chute(self.phi_in)
+        bc = self.boundaries
+        if bc.south.kind != "wall" or bc.north.kind != "wall":
+            raise ValueError("the sides z = 0 and z = 1 must be walls (no other kind there)")
+        t = self.tables
+        self.backend = "numpy"
+        self.ax = self.velocity.u_max
+        self.az = _S_sup(self.S, self.S_of_z) * self.flux.max_abs_dF
+        self._T = side_tables(t)
+        self._Tflat = np.ascontiguousarray(self._T.reshape(-1, t.nb))  # (12 nf, nb)
+        self.set_tree(self.tree if self.tree is not None else uniform_tree((self.nx, self.nz)))
+
+    @property
+    def n0(self) -> tuple[int, int]:
+        """The coarse grid of the tree, (nx, nz)."""
+        return (self.nx, self.nz)
+
+    # -- the mesh ------------------------------------------------------------------------------
+    def set_tree(self, tree: Tree) -> None:
+        """Use the leaves of ``tree`` as the elements (geometry, faces and lifting rebuilt)."""
+        if tree.n0 != self.n0:
+            raise ValueError(f"tree on {tree.n0} coarse elements, not {self.n0}")
+        t = self.tables
+        nf = t.wf.size
+        ext = (self.length, 1.0)
+        self.tree = tree
+        self.n = n = tree.n
+        corner, size = tree.corner(ext), tree.size(ext)
+        self.x0, self.z0 = corner[:, 0].copy(), corner[:, 1].copy()
+        self.hx, self.hz = size[:, 0].copy(), size[:, 1].copy()
+        self.cell_measure = self.hx * self.hz
+        self.ndofs = n * t.nb
+        self.elements_max = max(self.elements_max, n)
+        zq = self.z0[:, None] + self.hz[:, None] * t.Zq[None, :]
+        self.uq = self.velocity.u(zq)
+        self.Sq = _at_points(self.S, self.S_of_z, zq)
+        self._wu = self.hz[:, None] * t.wq * self.uq  # volume weights of the x part
+        self._wS = -self.hx[:, None] * t.wq * self.Sq  # and of the z part
+
+        # interior faces: (lower, upper, axis) with the hanging halves listed once each
+        lo, hi, axis = face_neighbours(tree)
+        lv, ix = tree.level, tree.index
+        along = 1 - axis  # the index along the face: z for x-faces, x for z-faces
+        code_lo = np.where(axis == 0, 3 * EAST, 3 * NORTH) + WHOLE
+        code_hi = np.where(axis == 0, 3 * WEST, 3 * SOUTH) + WHOLE
+        hi_fine = lv[hi] > lv[lo]
+        lo_fine = lv[lo] > lv[hi]
+        half = ix[hi, along] - 2 * ix[lo, along]  # 0: lower half, 1: upper half
+        code_lo = np.where(hi_fine, code_lo + LOWER + half, code_lo)
+        half = ix[lo, along] - 2 * ix[hi, along]
+        code_hi = np.where(lo_fine, code_hi + LOWER + half, code_hi)
+        fine = np.where(hi_fine, hi, lo)  # the face is the whole side of this leaf
+        self._lo, self._hi, self._axis = lo, hi, axis
+        self._code_lo, self._code_hi = code_lo, code_hi
+        xf = axis == 0
+        self._xf, self._zf = np.nonzero(xf)[0], np.nonzero(~xf)[0]
+        fx, fz = fine[xf], fine[~xf]
+        zpts = self.z0[fx, None] + self.hz[fx, None] * t.sf[None, :]
+        self._u_x = self.velocity.u(zpts) * np.ones_like(zpts)  # u at the x-face points
+        self._w_x = self.hz[fx, None] * t.wf[None, :]
+        zface = self.z0[hi[~xf]]  # a z-face lies at the lower end of its upper leaf
+        self._S_z = (_at_points(self.S, self.S_of_z, zface) * np.ones(zface.size))[:, None]
+        self._w_z = self.hx[fz, None] * t.wf[None, :]
+        self._w = np.empty((lo.size, nf))
+        self._w[self._xf] = self._w_x
+        self._w[self._zf] = self._w_z
+
+        # boundaries x = 0 and x = L: the whole west / east sides of the leaves there
+        self._west = np.nonzero(ix[:, 0] == 0)[0]
+        self._east = np.nonzero(ix[:, 0] == self.nx * 2**lv - 1)[0]
+        bc = self.boundaries
+        pts = {}
+        for name, e in (("west", self._west), ("east", self._east)):
+            z = self.z0[e, None] + self.hz[e, None] * t.sf[None, :]
+            pts[name] = (
+                self.velocity.u(z) * np.ones_like(z),
+                self.hz[e, None] * t.wf[None, :],
+                getattr(bc, name).data(z),
+            )
+        (self._u_w, self._w_w, self.ghost_west), (self._u_e, self._w_e, self.ghost_east) = (
+            pts["west"],
+            pts["east"],
+        )
+
+        # lifting: rows (element, side code), columns the face-side contributions
+        nface = lo.size
+        rows = np.concatenate(
+            [
+                12 * lo + code_lo,
+                12 * hi + code_hi,
+                12 * self._west + 3 * WEST,
+                12 * self._east + 3 * EAST,
+            ]
+        )
+        m = 2 * nface + self._west.size + self._east.size
+        self._lift = sp.csr_matrix(
+            (np.ones(m), (rows, np.arange(m))), shape=(12 * n, m)
+        )  # fmt: skip
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Shape of the coefficient array: (elements, basis functions)."""
+        return (self.n, self.tables.nb)
+
+    @property
+    def h_min(self) -> tuple[float, float]:
+        """The smallest element the tree may hold: ``(L / (nx 2^levels), 1 / (nz 2^levels))``."""
+        f = 2.0**self.levels
+        return self.length / (self.nx * f), 1.0 / (self.nz * f)
+
+    def stable_dt(self) -> float:
+        """``cfl_coefficient(p) / (max u / hx_min + max |S F'| / hz_min)`` (``Section2D``'s
+        step with the smallest element the tree may hold)."""
+        hx, hz = self.h_min
+        rate = self.ax / hx + self.az / hz
+        return np.inf if rate == 0.0 else cfl_coefficient(self.tables.p) / rate
+
+    def adapt(self, marks: Array, U: Array) -> Array:
+        """Refine/coarsen by ``marks`` (one per element), switch to the new mesh and return the
+        coefficients on it (``adapt.adapt_solution``: mass kept, bounds kept)."""
+        tree, V = adapt_solution(self.tree, marks, U, self.tables, self.levels, balanced=True)
+        if tree is not self.tree:
+            self.set_tree(tree)
+        return V
+
+    # -- the semidiscretisation ----------------------------------------------------------------
+    def traces(self, U: Array) -> Array:
+        """(n, 12, nf): every element's trace on its four sides at the three point sets."""
+        t = self.tables
+        return (U @ self._Tflat.T).reshape(self.n, 12, t.wf.size)
+
+    def face_fluxes(self, U: Array) -> tuple[Array, Array, Array]:
+        """Numerical fluxes (per unit length, in the direction +x or +z) at the points of every
+        interior face, of the faces x = 0 and of the faces x = L: (interior, west, east)."""
+        A = self.traces(U)
+        a = A[self._lo, self._code_lo]
+        b = A[self._hi, self._code_hi]
+        F = np.empty_like(a)
+        xf, zf = self._xf, self._zf
+        F[xf] = upwind_flux(a[xf], b[xf], self._u_x)
+        if zf.size:
+            if self.az > 0.0:
+                F[zf] = godunov_flux(a[zf], b[zf], 0.0, -self._S_z, self.flux)
+            else:
+                F[zf] = 0.0
+        bc = self.boundaries
+        inner_w = A[self._west, 3 * WEST + WHOLE]
+        inner_e = A[self._east, 3 * EAST + WHOLE]
+        Fw = upwind_flux(bc.west.exterior(inner_w, self.ghost_west), inner_w, self._u_w)
+        Fe = upwind_flux(inner_e, bc.east.exterior(inner_e, self.ghost_east), self._u_e)
+        if bc.west.kind == "wall":
+            Fw = np.zeros_like(Fw)
+        if bc.east.kind == "wall":
+            Fe = np.zeros_like(Fe)
+        return F, Fw, Fe
+
+    def rhs(self, U: Array) -> tuple[Array, float]:
+        """``dU/dt`` and the species-1 inflow rate through x = 0 minus the outflow at x = L."""
+        t = self.tables
+        U = np.asarray(U, dtype=float)
+        r = np.zeros((self.n, t.nb))
+        if t.p > 0:  # the volume term vanishes for piecewise constants
+            phiq = U @ t.Vq.T
+            r += (self._wu * phiq) @ t.DXq
+            if self.az > 0.0:
+                r += (self._wS * self.flux.F(phiq)) @ t.DZq
+        F, Fw, Fe = self.face_fluxes(U)
+        Fw_ = F * self._w  # flux times weight (times face length)
+        west = Fw * self._w_w
+        east = Fe * self._w_e
+        contrib = np.concatenate([-Fw_, Fw_, west, -east])  # out of lo, into hi, in, out
+        Q = self._lift @ contrib  # (12 n, nf)
+        r += Q.reshape(self.n, -1) @ self._Tflat
+        inflow = float(west.sum() - east.sum())
+        return (r @ t.Minv) / self.cell_measure[:, None], inflow
+
+    # -- limiters ------------------------------------------------------------------------------
+    def inflow_means(self) -> Array:
+        """Mean of the inflow data over each element at x = 0 (its x-neighbour for the slope
+        limiters), or None if x = 0 is not an inflow."""
+        if self.ghost_west is None:
+            return None
+        return (self.ghost_west * self.tables.wf).sum(axis=-1)
+
+    def limiter(
+        self, kind: str, *, tvb_M: float = 0.0, venkat_K: float = 5.0
+    ) -> Callable[[Array], int]:
+        """The stage limiter on the current mesh (module docstring): ``kind`` then bounds."""
+        if kind not in LIMITERS or kind == "subcell":
+            raise ValueError(f"limiter must be one of none, bounds, tvb, venkat, not {kind!r}")
+        t = self.tables
+
+        def limit(U: Array) -> int:
+            n = 0
+            if kind in ("tvb", "venkat") and t.p > 0:
+                n += self._slope_limit(U, kind, tvb_M, venkat_K)
+            if kind != "none":
+                n += bounds_limiter(U, t)
+            return n
+
+        return limit
+
+    def _slope_limit(self, U: Array, kind: str, M: float, K: float) -> int:
+        """TVB minmod or Venkatakrishnan's bound per direction against every face neighbour."""
+        t = self.tables
+        m = U @ t.mean
+        s = (U @ t.slope_x, U @ t.slope_z)
+        lo, hi, axis = self._lo, self._hi, self._axis
+        d = m[hi] - m[lo]
+        gm = self.inflow_means()
+        factors = []
+        for ax, h in ((0, self.hx), (1, self.hz)):
+            sel = axis == ax
+            el = np.concatenate([lo[sel], hi[sel]])
+            dd = np.concatenate([d[sel], d[sel]])
+            if ax == 0 and gm is not None:
+                el = np.concatenate([el, self._west])
+                dd = np.concatenate([dd, m[self._west] - gm])
+            sa = s[ax]
+            a = np.abs(sa[el])
+            b = np.maximum(dd * np.sign(sa[el]), 0.0)  # room to the neighbour's mean
+            if kind == "venkat":
+                eps2 = (K * h[el]) ** 3
+                num = b * b + eps2 + 2.0 * a * b
+                den = b * b + 2.0 * a * a + a * b + eps2
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    psi = np.where(den > 0.0, num / den, 1.0)
+            else:  # minmod as a bound: |s_new| = min(|s|, rooms); unlimited below M h^2
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    psi = np.where(a > 0.0, np.minimum(a, b) / a, 1.0)
+                psi = np.where(a <= M * h[el] ** 2, 1.0, psi)
+            f = np.ones(self.n)
+            np.minimum.at(f, el, psi)
+            factors.append(np.minimum(f, 1.0))
+        fx, fz = factors
+        theta = np.minimum(fx, fz)
+        mean_part = m[:, None] * t.one
+        lin_x = s[0][:, None] * t.lin_x
+        lin_z = s[1][:, None] * t.lin_z
+        high = U - mean_part - lin_x - lin_z
+        changed = theta < 1.0
+        if kind == "tvb":
+            changed = (fx < 1.0) | (fz < 1.0)
+        U[...] = mean_part + fx[:, None] * lin_x + fz[:, None] * lin_z + theta[:, None] * high
+        return int(np.count_nonzero(changed))
+
+    # -- fields on the adapted mesh ------------------------------------------------------------
+    def element_of(self, x: Array, z: Array) -> Array:
+        """The leaf holding each point (points on faces take the leaf above / to the right)."""
+        f = 2**self.levels
+        ix = np.clip(
+            (np.asarray(x, float) / self.length * self.nx * f).astype(np.int64), 0, self.nx * f - 1
+        )
+        iz = np.clip((np.asarray(z, float) * self.nz * f).astype(np.int64), 0, self.nz * f - 1)
+        return locate(self.tree, self.levels, np.column_stack([ix.ravel(), iz.ravel()]))
+
+    def evaluate(self, U: Array, x: Array, z: Array) -> Array:
+        """Point values of the DG solution at (x, z) (broadcast)."""
+        x, z = np.broadcast_arrays(np.asarray(x, float), np.asarray(z, float))
+        e = self.element_of(x, z)
+        X = (x.ravel() - self.x0[e]) / self.hx[e]
+        Z = (z.ravel() - self.z0[e]) / self.hz[e]
+        V = _basis_2d(self.tables.p, X, Z)
+        return np.einsum("pb,pb->p", V, U[e]).reshape(x.shape)
+
+    def project_initial(self, f_of_z: Callable[[Array], Array]) -> Array:
+        """L2 projection of an x-independent profile ``f(z)`` (64 Gauss points in z per
+        element, as ``fields.project_initial``), then the bounds limiter."""
+        t = self.tables
+        Xf, wf = gauss(64)
+        s, w = gauss(t.p + 1)
+        X = np.repeat(s, Xf.size)
+        Z = np.tile(Xf, s.size)
+        W = np.repeat(w, Xf.size) * np.tile(wf, s.size)
+        V = _basis_2d(t.p, X, Z)
+        vals = f_of_z(self.z0[:, None] + self.hz[:, None] * Z[None, :])
+        U = np.ascontiguousarray((vals * W) @ V @ t.Minv)
+        bounds_limiter(U, t)
+        return U
+
+    def sample_points(self, n: int = 6) -> tuple[Array, Array, Array]:
+        """n x n midpoints per element and the weight of each (for L1 norms)."""
+        s = (np.arange(n) + 0.5) / n
+        X = np.repeat(s, n)
+        Z = np.tile(s, n)
+        x = (self.x0[:, None] + self.hx[:, None] * X[None, :]).ravel()
+        z = (self.z0[:, None] + self.hz[:, None] * Z[None, :]).ravel()
+        return x, z, np.repeat(self.cell_measure / n**2, n * n)
+
+    def output_mesh_arrays(self, nsub: int) -> tuple[Array, Array, Array, Array]:
+        """(points, quad cells, basis at the sub-cell nodes, level per cell): every element cut
+        into nsub x nsub sub-cells with its own points (``fields.output_mesh``'s layout)."""
+        Xs = np.linspace(0.0, 1.0, nsub + 1)
+        n1 = nsub + 1
+        X = np.repeat(Xs, n1)
+        Z = np.tile(Xs, n1)
+        V = _basis_2d(self.tables.p, X, Z)
+        xe = self.x0[:, None] + self.hx[:, None] * X[None, :]
+        ze = self.z0[:, None] + self.hz[:, None] * Z[None, :]
+        pts = np.column_stack([xe.ravel(), ze.ravel(), np.zeros(xe.size)])
+        i, j = np.meshgrid(np.arange(nsub), np.arange(nsub), indexing="ij")
+        a = (i * n1 + j).ravel()
+        local = np.column_stack([a, a + n1, a + n1 + 1, a + 1])  # counter-clockwise in (x, z)
+        cells = (np.arange(self.n)[:, None, None] * n1 * n1 + local[None]).reshape(-1, 4)
+        level = np.repeat(self.tree.level, nsub * nsub).astype(float)
+        return pts, cells, V, level
+
+
+# ---------------------------------------------------------------------------- indicators
+
+
+def jump_indicator_2d(semi: AdaptiveSection2D, U: Array) -> Array:
+    """``max |m_e - m_nb|`` over the face neighbours of every element."""
+    m = U @ semi.tables.mean
+    d = np.abs(m[semi._hi] - m[semi._lo])
+    out = np.zeros(semi.n)
+    np.maximum.at(out, semi._lo, d)
+    np.maximum.at(out, semi._hi, d)
+    return out
+
+
+def _highest_mode_rows(t: Tables2D) -> Array:
+    """(2, nb): coefficients -> amplitudes of ``P_p(2X - 1)`` and ``P_p(2Z - 1)`` (the element
+    average over the other direction)."""
+    c = np.zeros(t.p + 1)
+    c[-1] = 1.0
+    rows = []
+    for Y in (t.Xq, t.Zq):
+        Pp = legendre.legval(2.0 * Y - 1.0, c)
+        rows.append((2 * t.p + 1) * (t.wq * Pp) @ t.Vq)
+    return np.array(rows)
+
+
+def modal_indicator_2d(semi: AdaptiveSection2D, U: Array) -> Array:
+    """The larger amplitude of the highest Legendre mode in x and in z (``jump`` at p = 0)."""
+    t = semi.tables
+    if t.p == 0:
+        return jump_indicator_2d(semi, U)
+    return np.abs(U @ _highest_mode_rows(t).T).max(axis=1)
+
+
+INDICATORS_2D: dict[str, Callable[[AdaptiveSection2D, Array], Array]] = {
+    "jump": jump_indicator_2d,
+    "modal": modal_indicator_2d,
+}
+
+
+def marks_from_indicator_2d(
+    semi: AdaptiveSection2D, values: Array, refine: float, coarsen: float
+) -> Array:
+    """+1 above ``refine`` and at the face neighbours of such elements, -1 below ``coarsen``
+    away from them."""
+    up = values > refine
+    near = up.copy()
+    near[semi._lo[up[semi._hi]]] = True
+    near[semi._hi[up[semi._lo]]] = True
+    marks = np.zeros(values.size, dtype=np.int64)
+    marks[near] = 1
+    marks[(values < coarsen) & ~near] = -1
+    return marks
