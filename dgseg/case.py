@@ -357,8 +357,8 @@ def _resolve_solver_pairs(data: dict[str, Any]) -> None:
 
 
 def _resolve_adapt(data: dict[str, Any]) -> None:
-    """``[mesh] levels`` and ``[adapt]``: adaptive meshes exist for the time-dependent column so
-    far; the ``[adapt]`` defaults are filled in when levels > 0 (with levels = 0 a given
+    """``[mesh] levels`` and ``[adapt]``: adaptive meshes exist for time-dependent runs (both
+    scenes) so far; the ``[adapt]`` defaults are filled in when levels > 0 (with levels = 0 a given
     ``[adapt]`` is checked and left unused, so that a case can switch adaptation off)."""
     levels = data["mesh"].get("levels", 0)
     adapt = data.get("adapt")
@@ -370,11 +370,11 @@ def _resolve_adapt(data: dict[str, Any]) -> None:
         return  # a given [adapt] is checked, and unused: levels = 0 is the uniform mesh
     if data["kind"] != "dg":
         raise CaseError("mesh.levels", levels, "only for kind = 'dg' (0 otherwise)")
-    if data["scene"] != "z" or data["time"]["mode"] != "transient":
+    if data["time"]["mode"] != "transient":
         raise CaseError(
             "mesh.levels",
             levels,
-            "adaptive meshes are available for scene 'z' (time-dependent) so far; use 0",
+            "adaptive meshes are available for time-dependent runs so far; use 0",
         )
     if data["solver"]["limiter"] == "subcell":
         raise CaseError(
@@ -441,7 +441,8 @@ def _resolve_solver(data: dict[str, Any]) -> None:
     p = solver["order"]
     mesh = data["mesh"]
     dofs = mesh["nz"] * (p + 1) * (mesh.get("nx", 1) * (p + 1) if data["scene"] == "xz" else 1)
-    dofs *= 2 ** mesh.get("levels", 0)  # an adapted column may be refined everywhere
+    # an adapted mesh may be refined everywhere (halving in z, and in x in the section)
+    dofs *= (2 if data["scene"] == "z" else 4) ** mesh.get("levels", 0)
     need = dofs * BYTES_PER_DOF
     have = _available_memory()
     if need > 0.8 * have:

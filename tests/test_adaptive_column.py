@@ -253,11 +253,10 @@ def test_bad_adapt_keys_are_one_line_errors(changes, key):
     assert key in str(e.value) and "\n" not in str(e.value)
 
 
-def test_section_and_steady_refuse_levels_so_far():
-    for case in (section_case, lambda **c: section_case(time__mode="steady", **c)):
-        with pytest.raises(CaseError) as e:
-            case(mesh__levels=2)
-        assert "mesh.levels" in str(e.value) and "scene 'z'" in str(e.value)
+def test_steady_mode_refuses_levels_so_far():
+    with pytest.raises(CaseError) as e:
+        section_case(time__mode="steady", mesh__levels=2)
+    assert "mesh.levels" in str(e.value) and "time-dependent" in str(e.value)
 
 
 @pytest.mark.skipif(kernels.default_backend() != "numba", reason="timing-free, but numba path")

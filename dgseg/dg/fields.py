@@ -14,12 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .adaptive_column import AdaptiveColumn1D
+from .adaptive_section import AdaptiveSection2D
 from .limiters import bounds_limiter
 from .semidiscretisation import Column1D, Section2D
 from .tables import _line_element, _quad_element, eval_basis, gauss
 
 Array = np.ndarray
-Semi = Column1D | Section2D | AdaptiveColumn1D
+Semi = Column1D | Section2D | AdaptiveColumn1D | AdaptiveSection2D
 
 
 def eval_basis_1d(p: int, X: Array) -> Array:
@@ -42,6 +43,8 @@ def project_initial(semi: Semi, f_of_z: Callable[[Array], Array]) -> Array:
     Xf, wf = gauss(64)
     if isinstance(semi, AdaptiveColumn1D):
         return project_initial_adaptive(semi, f_of_z)
+    if isinstance(semi, AdaptiveSection2D):
+        return semi.project_initial(f_of_z)
     if isinstance(semi, Column1D):
         V = eval_basis_1d(t.p, Xf)
         vals = f_of_z(semi.z0[:, None] + semi.h * Xf[None, :])
@@ -63,8 +66,8 @@ def project_initial(semi: Semi, f_of_z: Callable[[Array], Array]) -> Array:
 
 def mass(semi: Semi, U: Array) -> float:
     """Species-1 volume ``int phi`` over the domain."""
-    if isinstance(semi, AdaptiveColumn1D):
-        return float(((U @ semi.tables.mean) * semi.h).sum())
+    if isinstance(semi, AdaptiveColumn1D | AdaptiveSection2D):  # a measure per element
+        return float(((U @ semi.tables.mean) * semi.cell_measure).sum())
     return float((U @ semi.tables.mean).sum() * semi.cell_measure)
 
 
@@ -84,6 +87,8 @@ def evaluate(semi: Semi, U: Array, x: Array | None, z: Array) -> Array:
     z = np.asarray(z, dtype=float)
     if isinstance(semi, AdaptiveColumn1D):
         return evaluate_adaptive(semi, U, z)
+    if isinstance(semi, AdaptiveSection2D):
+        return semi.evaluate(U, x, z)
     if isinstance(semi, Column1D):
         j = np.clip((z / semi.h).astype(int), 0, semi.nz - 1)
         Z = z / semi.h - j
@@ -114,6 +119,8 @@ def midpoint_grid(semi: Semi, n: int) -> tuple[Array | None, Array]:
 
 def sample_points(semi: Semi, n: int = 6) -> tuple[Array | None, Array, float]:
     """n (x n) midpoints per element and the weight of each (for L1 norms of any field)."""
+    if isinstance(semi, AdaptiveSection2D):
+        return semi.sample_points(n)
     x, z = midpoint_grid(semi, n)
     if isinstance(semi, AdaptiveColumn1D):
         return None, z, np.repeat(semi.h / n, n)
@@ -144,6 +151,9 @@ def output_mesh(semi: Semi, nsub: int) -> OutputMesh:
     n1 = nsub + 1
     if isinstance(semi, AdaptiveColumn1D):
         return output_mesh_adaptive(semi, nsub)
+    if isinstance(semi, AdaptiveSection2D):
+        pts, cells, V, level = semi.output_mesh_arrays(nsub)
+        return OutputMesh(pts, cells, V, level=level)
     if isinstance(semi, Column1D):
         V = eval_basis_1d(semi.tables.p, Xs)
         z = (semi.z0[:, None] + semi.h * Xs[None, :]).ravel()
@@ -208,18 +218,18 @@ def output_mesh_adaptive(semi: AdaptiveColumn1D, nsub: int) -> OutputMesh:
 
 
 def initial_adapted(
-    semi: AdaptiveColumn1D,
+    semi: AdaptiveColumn1D | AdaptiveSection2D,
     f_of_z: Callable[[Array], Array],
-    marks: Callable[[AdaptiveColumn1D, Array], Array],
+    marks: Callable[[AdaptiveColumn1D | AdaptiveSection2D, Array], Array],
 ) -> Array:
     """The initial data on a mesh refined for them: up to ``semi.levels`` rounds of projecting
     ``f`` and refining where ``marks`` asks (coarsening is left to the run), then the projection
     on the final mesh (not the restriction: the fine elements see the data themselves)."""
-    U = project_initial_adaptive(semi, f_of_z)
+    U = project_initial(semi, f_of_z)
     for _ in range(semi.levels):
         m = np.maximum(marks(semi, U), 0)
         if not m.any():
             break
         semi.adapt(m, U)
-        U = project_initial_adaptive(semi, f_of_z)
+        U = project_initial(semi, f_of_z)
     return U

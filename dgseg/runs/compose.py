@@ -14,6 +14,7 @@ import numpy as np
 from ..case import Case
 from ..dg import subcell
 from ..dg.adaptive_column import AdaptiveColumn1D
+from ..dg.adaptive_section import AdaptiveSection2D
 from ..dg.limiters import stage_limiter
 from ..dg.marching import PsiMarch1D
 from ..dg.semidiscretisation import Column1D, Section2D
@@ -71,9 +72,11 @@ def with_subcell(case: Case, semi: Column1D | Section2D | PsiMarch1D):
     return semi
 
 
-def build_semidiscretisation(case: Case) -> Column1D | Section2D | AdaptiveColumn1D:
+def build_semidiscretisation(
+    case: Case,
+) -> Column1D | Section2D | AdaptiveColumn1D | AdaptiveSection2D:
     """Mesh + equation + solver tables for a ``kind = "dg"`` case (``mesh.levels > 0``: the
-    coarse mesh of an adapted column).
+    coarse mesh of an adapted column or section).
 
     With ``solver.limiter = "subcell"`` the section's face term uses the Lobatto face points
     (``tables.tables_2d_lobatto_faces``, why in ``dg/subcell.py``) and the right-hand side is
@@ -89,6 +92,19 @@ def build_semidiscretisation(case: Case) -> Column1D | Section2D | AdaptiveColum
     if case.scene == "z":
         column = Column1D(tables_1d(p), case.mesh.nz, flux, S=S, S_of_z=S_of_z, D=D, D_of_z=D_of_z)
         return with_subcell(case, column)
+    if levels > 0:
+        return AdaptiveSection2D(
+            tables_2d(p),
+            case.mesh.nx,
+            case.mesh.nz,
+            case.mesh.length,
+            levels,
+            flux,
+            make_velocity(case.flow.velocity, case.flow.alpha),
+            inflow_profile(case),
+            S=S,
+            S_of_z=S_of_z,
+        )
     tables = tables_2d_lobatto_faces(p) if case.solver.limiter == "subcell" else tables_2d(p)
     semi = Section2D(
         tables,
@@ -118,9 +134,9 @@ def limiter_for(
 
 def make_limiter(case: Case, semi: Column1D | Section2D) -> Callable[[Array], int]:
     """The stage limiter of a scene: element size h (column) or (hx, hz) with the inflow data
-    as the x-neighbour of the first column (section); an adapted column's own (h per
+    as the x-neighbour of the first column (section); an adapted mesh's own (sizes per
     element, read from its current mesh)."""
-    if isinstance(semi, AdaptiveColumn1D):
+    if isinstance(semi, AdaptiveColumn1D | AdaptiveSection2D):
         s = case.solver
         return semi.limiter(s.limiter, tvb_M=s.tvb_M, venkat_K=s.venkat_K)
     if isinstance(semi, Column1D):

@@ -20,6 +20,7 @@ from .. import __version__, interrupt
 from ..case import Case
 from ..dg.adapt import Tree
 from ..dg.adaptive_column import INDICATORS, AdaptiveColumn1D, marks_from_indicator
+from ..dg.adaptive_section import INDICATORS_2D, AdaptiveSection2D, marks_from_indicator_2d
 from ..dg.callbacks import (
     AdaptCallback,
     AdaptiveSaveCallback,
@@ -82,7 +83,7 @@ def run_transient(
     paths = prepare_outdir(case.name, outdir, force, restart) if write else {}
     semi = build_semidiscretisation(case)
     interrupt.check()  # set-up can take a while (tables, kernels): stop before the first write
-    adaptive = isinstance(semi, AdaptiveColumn1D)
+    adaptive = isinstance(semi, AdaptiveColumn1D | AdaptiveSection2D)
     if adaptive:
         marks = adapt_marks(case)
         U0 = initial_adapted(semi, initial_profile(case), marks)
@@ -241,6 +242,9 @@ def adapt_marks(case: Case):
     """``(semi, U) -> marks`` of the ``[adapt]`` table: the named indicator against the
     refine/coarsen thresholds (``dg.adaptive_column.marks_from_indicator``)."""
     a = case.adapt
+    if case.scene == "xz":  # the quadtree: neighbours through the faces of the mesh
+        ind2 = INDICATORS_2D[a.indicator]
+        return lambda semi, U: marks_from_indicator_2d(semi, ind2(semi, U), a.refine, a.coarsen)
     indicator = INDICATORS[a.indicator]
     return lambda semi, U: marks_from_indicator(indicator(semi, U), a.refine, a.coarsen)
 
@@ -254,12 +258,13 @@ def _restart_state(paths, writer: XdmfSeriesWriter, semi) -> tuple[Array, float,
         raw = f[f"raw/{last:06d}"]
         U = raw["coefficients"][()]
         adapted = "tree_level" in raw
-        if isinstance(semi, AdaptiveColumn1D) != adapted:
+        if isinstance(semi, AdaptiveColumn1D | AdaptiveSection2D) != adapted:
             had = "with" if adapted else "without"
             raise CaseError("--restart", str(paths["h5"]), f"was written {had} mesh.levels > 0")
         if adapted:
             tree = Tree.from_arrays({k: raw[k][()] for k in Tree.ARRAYS})
-            if tree.n0 != (semi.nz,) or tree.level.max() > semi.levels:
+            n0 = (semi.nz,) if isinstance(semi, AdaptiveColumn1D) else semi.n0
+            if tree.n0 != n0 or tree.level.max() > semi.levels:
                 raise CaseError(
                     "--restart", str(paths["h5"]), "was written for another mesh.nz or levels"
                 )
