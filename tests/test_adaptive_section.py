@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import dgseg
-from dgseg.dg.adapt import adapt_tree, uniform_tree
+from dgseg.dg.adapt import _adapt_tree_nd, adapt_tree, is_balanced, uniform_tree
 from dgseg.dg.adaptive_section import AdaptiveSection2D, jump_indicator_2d
 from dgseg.dg.callbacks import AdaptCallback
 from dgseg.dg.fields import eval_basis_2d, initial_adapted, mass, output_mesh
@@ -316,3 +316,33 @@ def test_jump_indicator_refines_the_shocks_and_leaves_the_rest_coarse():
     area_fine = semi.cell_measure[semi.tree.level == 2].sum() / semi.length
     assert area_fine < 0.5, area_fine
     assert (semi.tree.level == 0).any()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_vectorised_quadtree_adaptation_is_the_reference(seed):
+    """``adapt_tree`` on the quadtree (vectorised) gives the leaves of the dictionary
+    reference ``_adapt_tree_nd`` for random marks on random balanced trees."""
+    rng = np.random.default_rng(seed)
+    tree = random_tree(3, 2, 4, seed)
+    for _ in range(4):
+        marks = rng.integers(-1, 2, tree.n)
+        new = adapt_tree(tree, marks, 4)
+        assert new.same_as(_adapt_tree_nd(tree, marks, 4, True))
+        assert is_balanced(new)
+        tree = new
+
+
+@pytest.mark.parametrize("p", [0, 1, 2, 3])
+def test_numba_kernel_is_the_numpy_reference(p):
+    """The fused kernel of ``adaptive_kernels`` and the numpy reference agree on a random tree
+    with hanging faces and the graded inflow (jumps at the inflow)."""
+    tree = random_tree(5, 4, 3, p)
+    ada = AdaptiveSection2D(
+        tables_2d(p), 5, 4, 1.4, 3, FLUX, VEL, lambda z: np.where(z > 0.4, 1.0, 0.0), S=1.5,
+        tree=tree, backend="numba",
+    )  # fmt: skip
+    U = np.random.default_rng(p).random(ada.shape)
+    r, inflow = ada.rhs(U)
+    r_ref, in_ref = ada.rhs_numpy(U)
+    np.testing.assert_allclose(r, r_ref, rtol=0, atol=1e-13 * np.abs(r_ref).max())
+    assert abs(inflow - in_ref) < 1e-14

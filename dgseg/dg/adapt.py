@@ -276,7 +276,53 @@ def adapt_tree(tree: Tree, marks: Array, max_level: int, balanced: bool | None =
         balanced = tree.dim == 2
     if tree.dim == 1:
         return _adapt_tree_1d(tree, marks, max_level, balanced)
-    return _adapt_tree_nd(tree, marks, max_level, balanced)
+    return _adapt_tree_vec(tree, marks, max_level, balanced)
+
+
+def _adapt_tree_vec(tree: Tree, marks: Array, max_level: int, balanced: bool) -> Tree:
+    """:func:`_adapt_tree_nd` vectorised with :func:`locate` (the same leaves; the quadtree's
+    path, where the dictionary version costs more than a time step on a few thousand leaves)."""
+    dim = tree.dim
+    refine = (marks > 0) & (tree.level < max_level)
+    fine = _refined(tree, refine) if refine.any() else tree
+    if balanced:
+        fine = balance(fine)
+    cand = np.nonzero((marks < 0) & (tree.level > 0))[0]
+    if cand.size == 0:
+        return fine
+    parents = np.column_stack([tree.level[cand] - 1, tree.index[cand] >> 1])
+    uniq, inv, counts = np.unique(parents, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    ok = counts == 2**dim  # complete sibling groups
+    here = locate(fine, tree.level[cand], tree.index[cand])
+    ok[np.unique(inv[fine.level[here] != tree.level[cand]])] = False  # a sibling was refined
+    if balanced:  # no face neighbour of the parent subdivided below the children's level
+        plv, pix = uniq[:, 0], uniq[:, 1:]
+        lc = plv + 1
+        n0 = np.asarray(tree.n0, dtype=np.int64)
+        for d in range(dim):
+            others = [e for e in range(dim) if e != d]
+            for s in (-1, 1):
+                nb = pix.copy()
+                nb[:, d] += s
+                inside = np.all((nb >= 0) & (nb < n0[None, :] << plv[:, None]), axis=1)
+                base = 2 * nb
+                base[:, d] += 1 if s < 0 else 0
+                for bits in range(2 ** len(others)):
+                    c = base.copy()
+                    for m, e in enumerate(others):
+                        c[:, e] += (bits >> m) & 1
+                    k = locate(fine, lc, c)
+                    ok &= ~(inside & (fine.level[k] > lc))
+    if not ok.any():
+        return fine
+    keep = np.ones(fine.n, dtype=bool)
+    keep[here[ok[inv]]] = False
+    return _sorted(
+        tree.n0,
+        np.concatenate([fine.level[keep], uniq[ok, 0]]),
+        np.concatenate([fine.index[keep], uniq[ok, 1:]]),
+    )
 
 
 def _adapt_tree_nd(tree: Tree, marks: Array, max_level: int, balanced: bool) -> Tree:
@@ -702,15 +748,7 @@ def _refined_mask(old: Tree, new: Tree) -> Array:
         so = old.index[:, 0] / 2.0**old.level
         sn = new.index[:, 0] / 2.0**new.level
         return new.level[np.searchsorted(sn, so, side="right") - 1] > old.level
-    nkeys = new.keys()
-    return np.array(
-        [
-            (int(lv), *map(int, ix)) not in nkeys
-            and _ancestor_leaf(nkeys, int(lv), tuple(map(int, ix))) is None
-            for lv, ix in zip(old.level, old.index, strict=True)
-        ],
-        dtype=bool,
-    )
+    return new.level[locate(new, old.level, old.index)] > old.level
 
 
 def mass_of(

@@ -55,7 +55,9 @@ import scipy.sparse as sp
 from numpy.polynomial import legendre
 
 from ..physics import FluxModel, VelocityProfile
+from . import kernels
 from .adapt import Tree, adapt_solution, face_neighbours, locate, uniform_tree
+from .adaptive_kernels import section_tree_kernel
 from .limiters import LIMITERS, bounds_limiter
 from .riemann import godunov_flux, upwind_flux
 from .semidiscretisation import Boundaries, _at_points, _S_sup
@@ -110,6 +112,7 @@ class AdaptiveSection2D:
     S_of_z: object = None
     boundaries: Boundaries | None = None
     tree: Tree | None = None
+    backend: str | None = None  # "numba" (adaptive_kernels) or "numpy"; None: kernels default
     D: float = field(default=0.0, init=False)  # no diffusion on adapted meshes (case.py)
     elements_max: int = field(default=0, init=False)
 
@@ -122,9 +125,11 @@ class AdaptiveSection2D:
         if bc.south.kind != "wall" or bc.north.kind != "wall":
             raise ValueError("the sides z = 0 and z = 1 must be walls (no other kind there)")
         t = self.tables
-        self.backend = "numpy"
+        self.backend = kernels.resolve(self.backend)
+        self._kernel = section_tree_kernel(self.flux) if self.backend == "numba" else None
         self.ax = self.velocity.u_max
         self.az = _S_sup(self.S, self.S_of_z) * self.flux.max_abs_dF
+        self._unchanged = None  # (tree, marks) of the last adaptation that changed nothing
         self._T = side_tables(t)
         self._Tflat = np.ascontiguousarray(self._T.reshape(-1, t.nb))  # (12 nf, nb)
         self.set_tree(self.tree if self.tree is not None else uniform_tree((self.nx, self.nz)))
@@ -215,6 +220,8 @@ class AdaptiveSection2D:
         self._lift = sp.csr_matrix(
             (np.ones(m), (rows, np.arange(m))), shape=(12 * n, m)
         )  # fmt: skip
+        if self._kernel is not None:
+            self._kargs = self._kernel_args()
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -237,9 +244,15 @@ class AdaptiveSection2D:
     def adapt(self, marks: Array, U: Array) -> Array:
         """Refine/coarsen by ``marks`` (one per element), switch to the new mesh and return the
         coefficients on it (``adapt.adapt_solution``: mass kept, bounds kept)."""
+        marks = np.asarray(marks)
+        last = self._unchanged
+        if last is not None and last[0] is self.tree and np.array_equal(last[1], marks):
+            return U  # the same tree and marks gave no change last time (near a steady state)
         tree, V = adapt_solution(self.tree, marks, U, self.tables, self.levels, balanced=True)
         if tree is not self.tree:
             self.set_tree(tree)
+        else:
+            self._unchanged = (tree, marks.copy())
         return V
 
     # -- the semidiscretisation ----------------------------------------------------------------
@@ -275,6 +288,67 @@ class AdaptiveSection2D:
 
     def rhs(self, U: Array) -> tuple[Array, float]:
         """``dU/dt`` and the species-1 inflow rate through x = 0 minus the outflow at x = L."""
+        if self._kernel is None:
+            return self.rhs_numpy(U)
+        U = np.ascontiguousarray(U, dtype=float)
+        out = np.empty(self.shape)
+        inflow = self._kernel(U, out, *self._kargs)
+        return out, float(inflow)
+
+    def _kernel_args(self) -> tuple:
+        """The arguments of ``adaptive_kernels.rhs_section_tree`` after (U, out), per mesh."""
+        t = self.tables
+        c = np.ascontiguousarray
+        nq = 0 if t.p == 0 else t.Vq.shape[0]  # the volume term vanishes for p = 0
+        nf = t.wf.size
+        nface = self._lo.size
+        uface = np.zeros((nface, nf))
+        uface[self._xf] = self._u_x
+        Sface = np.zeros(nface)
+        Sface[self._zf] = self._S_z[:, 0]
+        bc = self.boundaries
+        nw, ne = self._west.size, self._east.size
+        gw = np.zeros((nw, nf)) if self.ghost_west is None else self.ghost_west
+        ge = np.zeros((ne, nf)) if self.ghost_east is None else self.ghost_east
+        wS = np.broadcast_to(self._wS, self._wu.shape)
+        params, ext, Fext = kernels.FluxKernels.args(self.flux)
+        return (
+            np.empty((self.n, 12 * nf)),
+            np.empty((self.n, 12 * nf)),
+            c(t.Vq[:nq]),
+            c(t.DXq[:nq]),
+            c(t.DZq[:nq]),
+            c(self._wu),
+            c(wS),
+            bool(self.az > 0.0),
+            self._Tflat,
+            c(t.Minv),
+            c(self.cell_measure),
+            c(self._lo),
+            c(self._hi),
+            c(self._code_lo),
+            c(self._code_hi),
+            c(self._axis),
+            c(self._w) if nface else np.zeros((0, nf)),
+            c(uface),
+            c(Sface),
+            c(self._west),
+            c(self._w_w),
+            c(self._u_w),
+            c(gw),
+            bc.west.code,
+            c(self._east),
+            c(self._w_e),
+            c(self._u_e),
+            c(ge),
+            bc.east.code,
+            params,
+            ext,
+            Fext,
+        )
+
+    def rhs_numpy(self, U: Array) -> tuple[Array, float]:
+        """The readable reference of :meth:`rhs` (batched matrix products, a sparse lifting)."""
         t = self.tables
         U = np.asarray(U, dtype=float)
         r = np.zeros((self.n, t.nb))

@@ -1,0 +1,138 @@
+"""The fused numba kernel of :meth:`dgseg.dg.adaptive_section.AdaptiveSection2D.rhs`.
+
+The same computation as the numpy reference ``AdaptiveSection2D.rhs_numpy``, in three passes
+without temporaries of the size of the faces: per element the volume term and the traces on its
+four sides at the three point sets of ``adaptive_section.side_tables``; per face (the hanging
+halves listed once each) one numerical flux per face point, added to the side accumulators of
+both elements with opposite signs (so mass is conserved to round-off); per element the lifting
+of the accumulators and the inverse mass matrix over the element's area.
+
+The flux law enters as in ``kernels.flux_kernels``: the template is copied per law with the
+law's ``formula`` inlined (``kernels._F``, ``kernels._godunov_z_sel``), cached on disk by numba.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from . import kernels as K
+
+Array = np.ndarray
+INFLOW, WALL = K.INFLOW, K.WALL
+
+
+def _F(phi, params):
+    """The law's ``F``: bound per law by :func:`section_tree_kernel`."""
+    raise NotImplementedError("template: use section_tree_kernel(flux)")
+
+
+def _godunov_z_sel(phiL, phiR, b, params, ext, Fext):
+    """``kernels._godunov_z_sel`` with the law's ``F``: bound by :func:`section_tree_kernel`."""
+    raise NotImplementedError("template: use section_tree_kernel(flux)")
+
+
+def rhs_section_tree(
+    U, out, A, Q, Vq, DXq, DZq, wu, wS, use_z, T, Minv, measure,
+    lo, hi, code_lo, code_hi, axis, w, uface, Sface,
+    west, w_w, u_w, g_w, kind_w, east, w_e, u_e, g_e, kind_e,
+    params, ext, Fext,
+):  # fmt: skip
+    """dU/dt into ``out`` (elements, nb); returns the inflow rate (x = 0 in minus x = L out).
+
+    ``A`` and ``Q`` (elements, 12 nf) are scratch: the side traces and the side accumulators.
+    """
+    n, nb = U.shape
+    nq = Vq.shape[0]
+    ncol = T.shape[0]
+    nf = w.shape[1] if w.shape[0] > 0 else w_w.shape[1]
+    r = np.empty(nb)
+    for e in range(n):
+        for b in range(nb):
+            r[b] = 0.0
+        for q in range(nq):
+            phi = 0.0
+            for b in range(nb):
+                phi += U[e, b] * Vq[q, b]
+            cx = wu[e, q] * phi
+            cz = wS[e, q] * _F(phi, params) if use_z else 0.0
+            for b in range(nb):
+                r[b] += cx * DXq[q, b] + cz * DZq[q, b]
+        for b in range(nb):
+            out[e, b] = r[b]
+        for j in range(ncol):
+            s = 0.0
+            for b in range(nb):
+                s += T[j, b] * U[e, b]
+            A[e, j] = s
+            Q[e, j] = 0.0
+    for f in range(lo.shape[0]):
+        a_e, b_e = lo[f], hi[f]
+        ca, cb = code_lo[f] * nf, code_hi[f] * nf
+        for k in range(nf):
+            pa = A[a_e, ca + k]
+            pb = A[b_e, cb + k]
+            if axis[f] == 0:
+                u = uface[f, k]
+                F = max(u, 0.0) * pa + min(u, 0.0) * pb
+            elif use_z:
+                F = _godunov_z_sel(pa, pb, -Sface[f], params, ext, Fext)
+            else:
+                F = 0.0
+            Fw = F * w[f, k]
+            Q[a_e, ca + k] -= Fw
+            Q[b_e, cb + k] += Fw
+    inflow = 0.0
+    if kind_w != WALL:
+        for i in range(west.shape[0]):
+            e = west[i]
+            for k in range(nf):
+                inner = A[e, k]  # side WEST, whole: code 0
+                outer = g_w[i, k] if kind_w == INFLOW else inner
+                u = u_w[i, k]
+                Fw = (max(u, 0.0) * outer + min(u, 0.0) * inner) * w_w[i, k]
+                Q[e, k] += Fw
+                inflow += Fw
+    if kind_e != WALL:
+        for i in range(east.shape[0]):
+            e = east[i]
+            for k in range(nf):
+                inner = A[e, 3 * nf + k]  # side EAST, whole: code 3
+                outer = g_e[i, k] if kind_e == INFLOW else inner
+                u = u_e[i, k]
+                Fw = (max(u, 0.0) * inner + min(u, 0.0) * outer) * w_e[i, k]
+                Q[e, 3 * nf + k] -= Fw
+                inflow -= Fw
+    for e in range(n):
+        for b in range(nb):
+            s = out[e, b]
+            for j in range(ncol):
+                s += Q[e, j] * T[j, b]
+            r[b] = s
+        for b in range(nb):
+            s = 0.0
+            for c in range(nb):
+                s += r[c] * Minv[c, b]
+            out[e, b] = s / measure[e]
+    return inflow
+
+
+_COMPILED: dict[tuple, object] = {}
+
+
+def section_tree_kernel(flux):
+    """:func:`rhs_section_tree` compiled for the flux law of ``flux`` (memoised)."""
+    formula = type(flux).formula
+    nparams = len(flux.params)
+    key = (formula, nparams)
+    if key not in _COMPILED:
+        g = dict(K.__dict__)  # the law's F and Godunov flux, as kernels.FluxKernels binds them
+        inline = {"fastmath": K._FM, "inline": "always"}
+        g["_formula"] = numba.njit(**inline)(formula)
+        g["_F"] = numba.njit(**inline)(K._copy(K._ADAPTERS[nparams], g, ""))
+        g["_godunov_z_sel"] = numba.njit(**inline)(K._copy(K._godunov_z_sel, g, ""))
+        mod = dict(globals())
+        mod["_F"], mod["_godunov_z_sel"] = g["_F"], g["_godunov_z_sel"]
+        tag = f"__{type(flux).__name__}_{K._digest(formula.__code__)[:12]}"
+        _COMPILED[key] = numba.njit(cache=True, fastmath=K._FM)(K._copy(rhs_section_tree, mod, tag))
+    return _COMPILED[key]
