@@ -346,3 +346,19 @@ def test_numba_kernel_is_the_numpy_reference(p):
     r_ref, in_ref = ada.rhs_numpy(U)
     np.testing.assert_allclose(r, r_ref, rtol=0, atol=1e-13 * np.abs(r_ref).max())
     assert abs(inflow - in_ref) < 1e-14
+
+
+@pytest.mark.parametrize("kind", ["tvb", "venkat"])
+@pytest.mark.parametrize("p", [1, 2])
+def test_numba_slope_limiters_are_the_numpy_reference(kind, p):
+    """The slope limiters' kernel and the numpy reference agree on a random tree."""
+    tree = random_tree(5, 4, 3, p + 7)
+    kw = dict(S=1.5, tree=tree)
+    a = AdaptiveSection2D(tables_2d(p), 5, 4, 1.4, 3, FLUX, VEL, phi_in, backend="numba", **kw)
+    b = AdaptiveSection2D(tables_2d(p), 5, 4, 1.4, 3, FLUX, VEL, phi_in, backend="numpy", **kw)
+    U = 0.5 + 0.8 * (np.random.default_rng(p).random(a.shape) - 0.5)
+    V = U.copy()
+    na = a._slope_limit(U, kind, 0.5, 5.0)
+    nb = b._slope_limit(V, kind, 0.5, 5.0)
+    assert na == nb > 0
+    np.testing.assert_allclose(U, V, rtol=0, atol=1e-14)

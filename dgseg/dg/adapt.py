@@ -57,6 +57,7 @@ mean first, ``u <- m + theta (u - m)`` (the children's means are affine in theta
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -194,12 +195,20 @@ def locate(tree: Tree, level: int | Array, index: Array) -> Array:
             cid = cid * n0[d] + coarse[:, d]
         return cid * (1 << (tree.dim * top)) + _morton(local, top)
 
-    lk = keys(tree.level, tree.index)
-    order = np.argsort(lk, kind="stable")
+    cache = _LEAF_KEYS.setdefault(tree, {})
+    if top not in cache:  # the sorted keys of the leaves: a tree is looked up many times
+        lk = keys(tree.level, tree.index)
+        order = np.argsort(lk, kind="stable")
+        cache[top] = (lk[order], order)
+    lk_sorted, order = cache[top]
     q = keys(level[inside], index[inside])
     out = np.full(index.shape[0], -1, dtype=np.int64)
-    out[inside] = order[np.searchsorted(lk[order], q, side="right") - 1]
+    out[inside] = order[np.searchsorted(lk_sorted, q, side="right") - 1]
     return out
+
+
+# sorted Morton keys of the leaves of a tree, per number of bits (trees are immutable)
+_LEAF_KEYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def balance_violations(tree: Tree) -> Array:

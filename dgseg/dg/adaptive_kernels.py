@@ -136,3 +136,69 @@ def section_tree_kernel(flux):
         tag = f"__{type(flux).__name__}_{K._digest(formula.__code__)[:12]}"
         _COMPILED[key] = numba.njit(cache=True, fastmath=K._FM)(K._copy(rhs_section_tree, mod, tag))
     return _COMPILED[key]
+
+
+@numba.njit(cache=True, fastmath=K._FM, inline="always")
+def _bound(s, d, h, venkat, c):
+    """The factor of a moment ``s`` against one neighbour difference ``d`` (the numpy
+    reference ``AdaptiveSection2D._slope_limit``): Venkatakrishnan's psi with eps^2 = (c h)^3,
+    or the minmod bound min(|s|, room) / |s| unlimited below c h^2 (TVB)."""
+    a = abs(s)
+    sgn = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+    b = max(d * sgn, 0.0)
+    if venkat:
+        eps2 = (c * h) ** 3
+        den = b * b + 2.0 * a * a + a * b + eps2
+        return (b * b + eps2 + 2.0 * a * b) / den if den > 0.0 else 1.0
+    if a <= c * h * h or a == 0.0:
+        return 1.0
+    return min(a, b) / a
+
+
+@numba.njit(cache=True, fastmath=K._FM)
+def slope_limit_tree(
+    U, mean, slope_x, slope_z, one, lin_x, lin_z, lo, hi, axis, west, gm, has_gm, hx, hz,
+    venkat, c, m, sx, sz, fx, fz,
+):  # fmt: skip
+    """The TVB (``venkat`` False, ``c = M``) or smooth (``c = K``) slope limiter of
+    ``AdaptiveSection2D`` in place; returns the number of elements changed."""
+    n, nb = U.shape
+    for e in range(n):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for b in range(nb):
+            a0 += U[e, b] * mean[b]
+            a1 += U[e, b] * slope_x[b]
+            a2 += U[e, b] * slope_z[b]
+        m[e], sx[e], sz[e] = a0, a1, a2
+        fx[e] = 1.0
+        fz[e] = 1.0
+    for f in range(lo.shape[0]):
+        i, j = lo[f], hi[f]
+        d = m[j] - m[i]
+        if axis[f] == 0:
+            fx[i] = min(fx[i], _bound(sx[i], d, hx[i], venkat, c))
+            fx[j] = min(fx[j], _bound(sx[j], d, hx[j], venkat, c))
+        else:
+            fz[i] = min(fz[i], _bound(sz[i], d, hz[i], venkat, c))
+            fz[j] = min(fz[j], _bound(sz[j], d, hz[j], venkat, c))
+    if has_gm:
+        for k in range(west.shape[0]):
+            e = west[k]
+            fx[e] = min(fx[e], _bound(sx[e], m[e] - gm[k], hx[e], venkat, c))
+    count = 0
+    for e in range(n):
+        ax = min(fx[e], 1.0)
+        az = min(fz[e], 1.0)
+        if ax >= 1.0 and az >= 1.0:
+            continue
+        theta = min(ax, az)
+        if (not venkat) or theta < 1.0:
+            count += 1
+        for b in range(nb):
+            mp = m[e] * one[b]
+            lx = sx[e] * lin_x[b]
+            lz = sz[e] * lin_z[b]
+            U[e, b] = mp + ax * lx + az * lz + theta * (U[e, b] - mp - lx - lz)
+    return count

@@ -57,7 +57,7 @@ from numpy.polynomial import legendre
 from ..physics import FluxModel, VelocityProfile
 from . import kernels
 from .adapt import Tree, adapt_solution, face_neighbours, locate, uniform_tree
-from .adaptive_kernels import section_tree_kernel
+from .adaptive_kernels import section_tree_kernel, slope_limit_tree
 from .limiters import LIMITERS, bounds_limiter
 from .riemann import godunov_flux, upwind_flux
 from .semidiscretisation import Boundaries, _at_points, _S_sup
@@ -396,6 +396,18 @@ class AdaptiveSection2D:
     def _slope_limit(self, U: Array, kind: str, M: float, K: float) -> int:
         """TVB minmod or Venkatakrishnan's bound per direction against every face neighbour."""
         t = self.tables
+        if self._kernel is not None and U.flags.c_contiguous and U.dtype == np.float64:
+            gm = self.inflow_means()
+            n = self.n
+            return int(
+                slope_limit_tree(
+                    U, t.mean, t.slope_x, t.slope_z, t.one, t.lin_x, t.lin_z,
+                    self._lo, self._hi, self._axis, self._west,
+                    np.zeros(1) if gm is None else np.ascontiguousarray(gm), gm is not None,
+                    self.hx, self.hz, kind == "venkat", K if kind == "venkat" else M,
+                    *(np.empty(n) for _ in range(5)),
+                )
+            )  # fmt: skip
         m = U @ t.mean
         s = (U @ t.slope_x, U @ t.slope_z)
         lo, hi, axis = self._lo, self._hi, self._axis
