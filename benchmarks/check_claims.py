@@ -499,6 +499,20 @@ def engines_table(d: dict) -> list[str]:
     return out
 
 
+def adaptive_section_table(d: dict) -> list[str]:
+    """docs/numerics.md's table of the adaptive section against uniform meshes, per level."""
+    out = []
+    for r in d["rows"]:
+        a, u = r["adaptive"], r["uniform"]
+        nx, nz = r["uniform_mesh"]
+        out.append(
+            f"| {r['levels']} | {a['l1_error']:.3e} | {a['cpu_seconds']:.2f} s "
+            f"| {a['elements_final']} ({a['elements_max']}) | {nx} x {nz} "
+            f"| {u['l1_error']:.3e} | {u['cpu_seconds']:.2f} s |"
+        )
+    return out
+
+
 def subcell_table(d: dict) -> list[str]:
     """docs/numerics.md, "Sub-cell shock capturing": venkat against subcell, per problem and p."""
     out = []
@@ -534,6 +548,7 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/performance.md", ("work_precision.json",), crossover_table),
     ("docs/steady.md", ("fig2_routes.json",), routes_table),
     ("docs/numerics.md", ("adaptive_column.json",), adaptive_column_table),
+    ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
