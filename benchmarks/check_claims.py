@@ -1073,6 +1073,36 @@ CLAIMS: list[Claim] = [
     ),
     C(
         "docs/numerics.md",
+        "relative difference over the levels is {}) with fewer elements (at L = {}: {} at the end\n"
+        "and {} at most, against {}), but takes {} to {} times its CPU time at L >= 1",
+        V(
+            "adaptive_section.json",
+            lambda d: max(
+                abs(r["adaptive"]["l1_error"] / r["uniform"]["l1_error"] - 1) for r in d["rows"]
+            ),
+            "{:.1e}",
+        ),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["levels"], "{}"),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["adaptive"]["elements_final"], "{}"),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["adaptive"]["elements_max"], "{}"),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["uniform"]["elements_final"], "{}"),
+        V(
+            "adaptive_section.json",
+            lambda d: min(
+                r["adaptive"]["cpu_seconds"] / r["uniform"]["cpu_seconds"] for r in d["rows"][1:]
+            ),
+            "{:.1f}",
+        ),
+        V(
+            "adaptive_section.json",
+            lambda d: max(
+                r["adaptive"]["cpu_seconds"] / r["uniform"]["cpu_seconds"] for r in d["rows"][1:]
+            ),
+            "{:.1f}",
+        ),
+    ),
+    C(
+        "docs/numerics.md",
         "One adaptation costs {} us on {} elements",
         V("adaptive_column.json", lambda d: 1e6 * d["adaptation_seconds"], "{:.0f}"),
         V("adaptive_column.json", "adaptation_elements", "{}"),
