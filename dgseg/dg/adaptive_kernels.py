@@ -1,11 +1,10 @@
 """The fused numba kernel of :meth:`dgseg.dg.adaptive_section.AdaptiveSection2D.rhs`.
 
 The same computation as the numpy reference ``AdaptiveSection2D.rhs_numpy``, in three passes
-without temporaries of the size of the faces: per element the volume term and the traces on its
-four sides at the three point sets of ``adaptive_section.side_tables``; per face (the hanging
-halves listed once each) one numerical flux per face point, added to the side accumulators of
-both elements with opposite signs (so mass is conserved to round-off); per element the lifting
-of the accumulators and the inverse mass matrix over the element's area.
+without temporaries: per element the volume term; per face (the hanging halves listed once
+each) the two traces at every face point (rows of ``adaptive_section.side_tables``), one
+numerical flux there, lifted into both elements with opposite signs (so mass is conserved to
+round-off); per element the inverse mass matrix over the element's area.
 
 The flux law enters as in ``kernels.flux_kernels``: the template is copied per law with the
 law's ``formula`` inlined (``kernels._F``, ``kernels._godunov_z_sel``), cached on disk by numba.
@@ -33,18 +32,19 @@ def _godunov_z_sel(phiL, phiR, b, params, ext, Fext):
 
 
 def rhs_section_tree(
-    U, out, A, Q, Vq, DXq, DZq, wu, wS, use_z, T, Minv, measure,
+    U, out, Vq, DXq, DZq, wu, wS, use_z, T, Minv, measure,
     lo, hi, code_lo, code_hi, axis, w, uface, Sface,
     west, w_w, u_w, g_w, kind_w, east, w_e, u_e, g_e, kind_e,
     params, ext, Fext,
 ):  # fmt: skip
     """dU/dt into ``out`` (elements, nb); returns the inflow rate (x = 0 in minus x = L out).
 
-    ``A`` and ``Q`` (elements, 12 nf) are scratch: the side traces and the side accumulators.
+    ``T`` (12 nf, nb) holds the basis on the four sides at the three point sets; each face
+    point's trace is evaluated from the element's coefficients there and its flux lifted back
+    with the same row, on both sides.
     """
     n, nb = U.shape
     nq = Vq.shape[0]
-    ncol = T.shape[0]
     nf = w.shape[1] if w.shape[0] > 0 else w_w.shape[1]
     r = np.empty(nb)
     for e in range(n):
@@ -60,18 +60,15 @@ def rhs_section_tree(
                 r[b] += cx * DXq[q, b] + cz * DZq[q, b]
         for b in range(nb):
             out[e, b] = r[b]
-        for j in range(ncol):
-            s = 0.0
-            for b in range(nb):
-                s += T[j, b] * U[e, b]
-            A[e, j] = s
-            Q[e, j] = 0.0
     for f in range(lo.shape[0]):
         a_e, b_e = lo[f], hi[f]
         ca, cb = code_lo[f] * nf, code_hi[f] * nf
         for k in range(nf):
-            pa = A[a_e, ca + k]
-            pb = A[b_e, cb + k]
+            pa = 0.0
+            pb = 0.0
+            for b in range(nb):
+                pa += T[ca + k, b] * U[a_e, b]
+                pb += T[cb + k, b] * U[b_e, b]
             if axis[f] == 0:
                 u = uface[f, k]
                 F = max(u, 0.0) * pa + min(u, 0.0) * pb
@@ -80,40 +77,44 @@ def rhs_section_tree(
             else:
                 F = 0.0
             Fw = F * w[f, k]
-            Q[a_e, ca + k] -= Fw
-            Q[b_e, cb + k] += Fw
+            for b in range(nb):
+                out[a_e, b] -= Fw * T[ca + k, b]
+                out[b_e, b] += Fw * T[cb + k, b]
     inflow = 0.0
     if kind_w != WALL:
         for i in range(west.shape[0]):
             e = west[i]
             for k in range(nf):
-                inner = A[e, k]  # side WEST, whole: code 0
+                inner = 0.0  # side WEST, whole: rows 0 .. nf - 1
+                for b in range(nb):
+                    inner += T[k, b] * U[e, b]
                 outer = g_w[i, k] if kind_w == INFLOW else inner
                 u = u_w[i, k]
                 Fw = (max(u, 0.0) * outer + min(u, 0.0) * inner) * w_w[i, k]
-                Q[e, k] += Fw
+                for b in range(nb):
+                    out[e, b] += Fw * T[k, b]
                 inflow += Fw
     if kind_e != WALL:
         for i in range(east.shape[0]):
             e = east[i]
             for k in range(nf):
-                inner = A[e, 3 * nf + k]  # side EAST, whole: code 3
+                inner = 0.0  # side EAST, whole: rows 3 nf .. 4 nf - 1
+                for b in range(nb):
+                    inner += T[3 * nf + k, b] * U[e, b]
                 outer = g_e[i, k] if kind_e == INFLOW else inner
                 u = u_e[i, k]
                 Fw = (max(u, 0.0) * inner + min(u, 0.0) * outer) * w_e[i, k]
-                Q[e, 3 * nf + k] -= Fw
+                for b in range(nb):
+                    out[e, b] -= Fw * T[3 * nf + k, b]
                 inflow -= Fw
     for e in range(n):
         for b in range(nb):
-            s = out[e, b]
-            for j in range(ncol):
-                s += Q[e, j] * T[j, b]
-            r[b] = s
-        for b in range(nb):
             s = 0.0
             for c in range(nb):
-                s += r[c] * Minv[c, b]
-            out[e, b] = s / measure[e]
+                s += out[e, c] * Minv[c, b]
+            r[b] = s / measure[e]
+        for b in range(nb):
+            out[e, b] = r[b]
     return inflow
 
 

@@ -313,8 +313,6 @@ class AdaptiveSection2D:
         wS = np.broadcast_to(self._wS, self._wu.shape)
         params, ext, Fext = kernels.FluxKernels.args(self.flux)
         return (
-            np.empty((self.n, 12 * nf)),
-            np.empty((self.n, 12 * nf)),
             c(t.Vq[:nq]),
             c(t.DXq[:nq]),
             c(t.DZq[:nq]),
