@@ -206,22 +206,26 @@ class AdaptiveSection2D:
             pts["east"],
         )
 
-        # lifting: rows (element, side code), columns the face-side contributions
-        nface = lo.size
-        rows = np.concatenate(
-            [
-                12 * lo + code_lo,
-                12 * hi + code_hi,
-                12 * self._west + 3 * WEST,
-                12 * self._east + 3 * EAST,
-            ]
-        )
-        m = 2 * nface + self._west.size + self._east.size
-        self._lift = sp.csr_matrix(
-            (np.ones(m), (rows, np.arange(m))), shape=(12 * n, m)
-        )  # fmt: skip
+        self._lift = None  # the numpy reference's lifting matrix, built when first needed
         if self._kernel is not None:
             self._kargs = self._kernel_args()
+
+    def _lifting(self) -> sp.csr_matrix:
+        """Rows (element, side code), columns the face-side contributions of ``rhs_numpy``."""
+        if self._lift is None:
+            lo, hi, n = self._lo, self._hi, self.n
+            nface = lo.size
+            rows = np.concatenate(
+                [
+                    12 * lo + self._code_lo,
+                    12 * hi + self._code_hi,
+                    12 * self._west + 3 * WEST,
+                    12 * self._east + 3 * EAST,
+                ]
+            )
+            m = 2 * nface + self._west.size + self._east.size
+            self._lift = sp.csr_matrix((np.ones(m), (rows, np.arange(m))), shape=(12 * n, m))
+        return self._lift
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -360,7 +364,7 @@ class AdaptiveSection2D:
         west = Fw * self._w_w
         east = Fe * self._w_e
         contrib = np.concatenate([-Fw_, Fw_, west, -east])  # out of lo, into hi, in, out
-        Q = self._lift @ contrib  # (12 n, nf)
+        Q = self._lifting() @ contrib  # (12 n, nf)
         r += Q.reshape(self.n, -1) @ self._Tflat
         inflow = float(west.sum() - east.sum())
         return (r @ t.Minv) / self.cell_measure[:, None], inflow
