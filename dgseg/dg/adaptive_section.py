@@ -22,11 +22,13 @@ because the coarse trace is exactly representable there).  The coarse side integ
 times its test functions over each half with the ``p + 2`` point Gauss rule of that half, which
 is as accurate as the rule of a full face.
 
-Implementation: the traces of every element on its four sides at three point sets (the whole
-side and its lower and upper halves) are one matrix product, ``U @ T.T`` with ``T`` of shape
-(12 nf, nb); each face picks its two rows; the lifting is one sparse matrix (faces to element
-sides, rebuilt with the mesh) and one matrix product back.  numpy only: the fused numba kernels
-of ``Section2D`` assume the structured mesh.
+Implementation: ``backend = "numba"`` (the default) runs the fused kernel of
+``adaptive_kernels.py`` (volume term, one loop over the faces, inverse mass matrix; the fused
+kernels of ``Section2D`` assume the structured mesh); ``rhs_numpy`` is the readable reference:
+the traces of every element on its four sides at three point sets (the whole side and its lower
+and upper halves) are one matrix product, ``U @ T.T`` with ``T`` of shape (12 nf, nb); each face
+picks its two rows; the lifting is one sparse matrix (faces to element sides) and one matrix
+product back.  The slope limiters have a kernel too; the bounds limiter is ``limiters.py``'s.
 
 Limiters (per element, thresholds from each element's own sizes): ``bounds`` (Zhang & Shu),
 ``tvb`` and ``venkat`` on the x and z Legendre moments against the mean differences to every
