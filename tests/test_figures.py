@@ -37,7 +37,10 @@ def test_figure1_from_shipped_case(tmp_path):
         assert panel["model"]["x_s"] == pytest.approx(sol.x_s)
 
 
-FIG2 = sorted(p.stem for p in CASES.glob("fig2*.toml"))
+# adapted meshes (mesh.levels > 0) have no figures yet: case.py refuses [plot] with them
+FIG2 = sorted(
+    p.stem for p in CASES.glob("fig2*.toml") if dgseg.Case.from_toml(p).mesh.get("levels", 0) == 0
+)
 
 
 @pytest.mark.parametrize("name", FIG2)
