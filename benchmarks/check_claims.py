@@ -499,6 +499,20 @@ def engines_table(d: dict) -> list[str]:
     return out
 
 
+def adaptive_section_table(d: dict) -> list[str]:
+    """docs/numerics.md's table of the adaptive section against uniform meshes, per level."""
+    out = []
+    for r in d["rows"]:
+        a, u = r["adaptive"], r["uniform"]
+        nx, nz = r["uniform_mesh"]
+        out.append(
+            f"| {r['levels']} | {a['l1_error']:.3e} | {a['cpu_seconds']:.2f} s "
+            f"| {a['elements_final']} ({a['elements_max']}) | {nx} x {nz} "
+            f"| {u['l1_error']:.3e} | {u['cpu_seconds']:.2f} s |"
+        )
+    return out
+
+
 def subcell_table(d: dict) -> list[str]:
     """docs/numerics.md, "Sub-cell shock capturing": venkat against subcell, per problem and p."""
     out = []
@@ -587,6 +601,7 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/steady.md", ("adaptive_march.json",), adaptive_march_table),
     ("docs/steady.md", ("adaptive_march.json",), adaptive_march_bagnold_table),
     ("docs/steady.md", ("adaptive_march.json",), adaptive_march_peer_table),
+    ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
@@ -1109,6 +1124,36 @@ CLAIMS: list[Claim] = [
         V("adaptive_column.json", lambda d: d["step_nz"][0], "{}"),
         V("adaptive_column.json", lambda d: 1e6 * d["uniform_step_seconds"][-1], "{:.0f}"),
         V("adaptive_column.json", lambda d: d["step_nz"][-1], "{}"),
+    ),
+    C(
+        "docs/numerics.md",
+        "relative difference over the levels is {}) with fewer elements (at L = {}: {} at the end\n"
+        "and {} at most, against {}), but takes {} to {} times its CPU time at L >= 1",
+        V(
+            "adaptive_section.json",
+            lambda d: max(
+                abs(r["adaptive"]["l1_error"] / r["uniform"]["l1_error"] - 1) for r in d["rows"]
+            ),
+            "{:.1e}",
+        ),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["levels"], "{}"),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["adaptive"]["elements_final"], "{}"),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["adaptive"]["elements_max"], "{}"),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["uniform"]["elements_final"], "{}"),
+        V(
+            "adaptive_section.json",
+            lambda d: min(
+                r["adaptive"]["cpu_seconds"] / r["uniform"]["cpu_seconds"] for r in d["rows"][1:]
+            ),
+            "{:.1f}",
+        ),
+        V(
+            "adaptive_section.json",
+            lambda d: max(
+                r["adaptive"]["cpu_seconds"] / r["uniform"]["cpu_seconds"] for r in d["rows"][1:]
+            ),
+            "{:.1f}",
+        ),
     ),
     C(
         "docs/numerics.md",

@@ -252,12 +252,11 @@ def test_bad_adapt_keys_are_one_line_errors(changes, key):
     assert key in str(e.value) and "\n" not in str(e.value)
 
 
-def test_section_refuses_levels_so_far():
-    """The time-dependent section refuses levels (the steady mode takes them:
-    tests/test_adaptive_march.py)."""
-    with pytest.raises(CaseError) as e:
-        section_case(mesh__levels=2)
-    assert "mesh.levels" in str(e.value) and "scene 'z'" in str(e.value)
+def test_section_takes_levels_in_both_modes():
+    """Both routes of the section adapt (tests/test_adaptive_section.py for the time-dependent
+    one, tests/test_adaptive_march.py for the x-march): neither is refused."""
+    for mode in ("transient", "steady"):
+        assert section_case(time__mode=mode, mesh__levels=2)["mesh"]["levels"] == 2
 
 
 @pytest.mark.skipif(kernels.default_backend() != "numba", reason="timing-free, but numba path")
