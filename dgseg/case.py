@@ -359,8 +359,9 @@ def _resolve_solver_pairs(data: dict[str, Any]) -> None:
 
 def _resolve_adapt(data: dict[str, Any]) -> None:
     """``[mesh] levels`` and ``[adapt]``: adaptive meshes exist for time-dependent runs (both
-    scenes) and the steady mode's psi march; the ``[adapt]`` defaults are filled in when levels > 0 (with levels = 0 a given
-    ``[adapt]`` is checked and left unused, so that a case can switch adaptation off)."""
+    scenes) and the steady mode's psi march; the ``[adapt]`` defaults are filled in when
+    levels > 0 (with levels = 0 a given ``[adapt]`` is checked and left unused, so that a case
+    can switch adaptation off)."""
     levels = data["mesh"].get("levels", 0)
     adapt = data.get("adapt")
     if adapt is not None and adapt["coarsen"] >= adapt["refine"]:

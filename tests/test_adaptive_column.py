@@ -256,7 +256,7 @@ def test_section_takes_levels_in_both_modes():
     """Both routes of the section adapt (tests/test_adaptive_section.py for the time-dependent
     one, tests/test_adaptive_march.py for the x-march): neither is refused."""
     for mode in ("transient", "steady"):
-        assert section_case(time__mode=mode, mesh__levels=2)["mesh"]["levels"] == 2
+        assert section_case(time__mode=mode, mesh__levels=2).mesh.levels == 2
 
 
 @pytest.mark.skipif(kernels.default_backend() != "numba", reason="timing-free, but numba path")

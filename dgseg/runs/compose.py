@@ -92,7 +92,8 @@ def build_semidiscretisation(
     if case.scene == "z":
         column = Column1D(tables_1d(p), case.mesh.nz, flux, S=S, S_of_z=S_of_z, D=D, D_of_z=D_of_z)
         return with_subcell(case, column)
-    if levels > 0:
+    if levels > 0 and case.time.mode == "transient":  # (the steady mode adapts its psi march,
+        # runs/steady.py, and takes the uniform section for its output mesh)
         return AdaptiveSection2D(
             tables_2d(p),
             case.mesh.nx,

@@ -242,7 +242,8 @@ def adapt_marks(case: Case):
     """``(semi, U) -> marks`` of the ``[adapt]`` table: the named indicator against the
     refine/coarsen thresholds (``dg.adaptive_column.marks_from_indicator``)."""
     a = case.adapt
-    if case.scene == "xz":  # the quadtree: neighbours through the faces of the mesh
+    if case.scene == "xz" and case.time.mode == "transient":  # the quadtree: face neighbours
+        # (the steady mode's x-march adapts a binary tree in psi, as the column does)
         ind2 = INDICATORS_2D[a.indicator]
         return lambda semi, U: marks_from_indicator_2d(semi, ind2(semi, U), a.refine, a.coarsen)
     indicator = INDICATORS[a.indicator]
