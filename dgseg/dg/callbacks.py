@@ -24,6 +24,11 @@ Array = np.ndarray
 DIVERGED_HINT = "the time step is above the stable limit, reduce solver.cfl to 1 or below"
 
 
+#: A mean beyond [0, 1] by less than this is an accumulated round-off drift: a step above the
+#: stable limit overshoots by a fraction of the jump it crosses (1e-3 and more).
+ROUNDOFF_EXCESS = 1e-6
+
+
 def admissibility_check(means: Callable[[Array], Array], limiter: str) -> Callable[[Array], str]:
     """Divergence test after every step: NaN/Inf anywhere, or a cell mean far outside [0, 1].
 
@@ -40,6 +45,13 @@ def admissibility_check(means: Callable[[Array], Array], limiter: str) -> Callab
         m = means(U)
         lo, hi = float(m.min()), float(m.max())
         if lo < lo_ok or hi > hi_ok:
+            excess = max(-lo, hi - 1.0)
+            if excess < ROUNDOFF_EXCESS:  # an unstable step overshoots by far more
+                return (
+                    f"a cell mean left [0, 1] by {excess:.2g} (min {lo!r}, max {hi!r}): a "
+                    f"round-off drift of the limiter {limiter!r} over many steps, not the time "
+                    "step; run with solver.limiter = 'venkat' or 'bounds'"
+                )
             return f"a cell mean left [0, 1] (min {lo:.3g}, max {hi:.3g}): {DIVERGED_HINT}"
         return ""
 

@@ -625,6 +625,31 @@ def _differences(mc, lo, hi, has_lo, has_hi):
     return dp, dm
 
 
+@numba.njit(cache=True, fastmath=_FM, inline="always")
+def _restore_mean(u, mean, one, m0):
+    """Give the coefficients ``u`` of one element back the mean ``m0`` it had before the
+    limiter, when the limited mean came out beyond [0, 1].
+
+    The limited coefficients ``m0 one + ...`` have the mean ``m0`` only up to an ulp, and next
+    to 1 the error has a sign bias (doubles are twice as far apart above 1 as below): applied
+    at every stage to cells at 1 (fed by the top wall), the means of a fine column crept above
+    1 by 1e-10 within a few thousand steps (nz = 3200, p = 1).  Adding the defect along ``one``
+    (whose mean is 1) restores ``m0``; three rounds leave at most an ulp of the defect.  Only an
+    element whose mean left [0, 1] is touched: every other keeps its bits (the stored layout
+    reference runs TVB).
+    """
+    nb = u.shape[0]
+    for _ in range(3):
+        t = 0.0
+        for b in range(nb):
+            t += mean[b] * u[b]
+        if (0.0 <= t <= 1.0) or t == m0:
+            return
+        d = m0 - t
+        for b in range(nb):
+            u[b] += d * one[b]
+
+
 @_pjit
 def tvb_1d_kernel(U, mean, slope, one, lin, Mh2, m):
     """TVB minmod of the column (see ``limiters.tvb_limiter_1d``), in place; count.
@@ -654,6 +679,7 @@ def tvb_1d_kernel(U, mean, slope, one, lin, Mh2, m):
             for b in range(nb):
                 mp = mj * one[b]
                 U[j, b] = mp + sn * lin[b] + th * (U[j, b] - mp - s * lin[b])
+            _restore_mean(U[j], mean, one, mj)
             count += 1
     return count
 
@@ -693,6 +719,7 @@ def tvb_2d_kernel(U, mean, slope_x, slope_z, one, lin_x, lin_z, Mh2x, Mh2z, infl
                     ln = sx * lin_x[b] + sz * lin_z[b]
                     lnn = sxn * lin_x[b] + szn * lin_z[b]
                     U[j, i, b] = mp + lnn + th * (U[j, i, b] - mp - ln)
+                _restore_mean(U[j, i], mean, one, mij)
                 count += 1
     return count
 

@@ -15,6 +15,13 @@
   the scaled version converges to round-off (1e-15).  At a boundary without neighbour the other
   difference is used twice; at the inflow the inflow data act as the neighbour.  ``M = 0`` is the
   TVD minmod limiter.
+  The limited coefficients have the old mean only up to round-off, and next to 1 that error
+  has a sign bias (doubles are twice as far apart above 1 as below): applied at every stage to
+  cells at 1 fed by the top wall, the means of the graded column at nz = 3200, p = 1 crept above
+  1 by 1e-10 by t = 0.24 and the run stopped as diverged.  So where a limited element's mean
+  comes out beyond [0, 1], its defect is added back along the constant: the mean is the one it
+  had (to an ulp of the defect), inside [0, 1].  Every other element keeps the bits it had
+  before this fix (a mean inside [0, 1] may still move by an ulp, without a bias that matters).
 * ``venkat`` (the default of ``solver.limiter``): the smooth slope limiter of Venkatakrishnan
   (1995), followed by ``bounds``; see "The smooth limiter" below for why it is the default.
 
@@ -193,6 +200,7 @@ def tvb_limiter_1d(
         mean_part = m[bad, None] * t.one
         lin = s[bad, None] * t.lin
         U[bad] = mean_part + s_new[bad, None] * t.lin + theta * (U[bad] - mean_part - lin)
+        U[bad] = _restore_means(U[bad], m[bad], t)
     return int(bad.sum())
 
 
@@ -226,8 +234,20 @@ def tvb_limiter_2d(
         lin_new = sx_new[bad, None] * t.lin_x + sz_new[bad, None] * t.lin_z
         theta = np.minimum(_ratio(sx_new[bad], sx[bad]), _ratio(sz_new[bad], sz[bad]))[:, None]
         mean_part = m[bad, None] * t.one
-        U[bad] = mean_part + lin_new + theta * (Ub - mean_part - lin)
+        U[bad] = _restore_means(mean_part + lin_new + theta * (Ub - mean_part - lin), m[bad], t)
     return int(bad.sum())
+
+
+def _restore_means(Ub: Array, m: Array, t: Tables1D | Tables2D) -> Array:
+    """``Ub`` (limited elements, (n, nb)) with the means that came out beyond [0, 1] put back
+    to ``m`` (the kernels' ``_restore_mean``; module docstring, ``tvb``)."""
+    for _ in range(3):
+        mn = Ub @ t.mean
+        off = ((mn < 0.0) | (mn > 1.0)) & (mn != m)
+        if not off.any():
+            break
+        Ub[off] += (m[off] - mn[off])[:, None] * t.one
+    return Ub
 
 
 def _ratio(new: Array, old: Array) -> Array:
