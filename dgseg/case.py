@@ -98,7 +98,14 @@ TABLES: dict[str, dict[str, Key]] = {
     "solver": {
         "order": Key("int", 1, lo=0, hi=3, doc="polynomial degree p"),
         "limiter": _choice(
-            "venkat", "none", "bounds", "tvb", "venkat", "subcell", doc="see docs/numerics.md"
+            "venkat",
+            "none",
+            "bounds",
+            "tvb",
+            "venkat",
+            "subcell",
+            "venkat_fused",
+            doc="see docs/numerics.md",
         ),
         "tvb_M": Key("float", 0.0, lo=0.0, doc="TVB constant M (0: TVD minmod)"),
         "venkat_K": Key("float", 5.0, lo=0.0, doc="smooth limiter: eps^2 = (K h)^3"),

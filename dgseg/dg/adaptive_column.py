@@ -176,7 +176,7 @@ class AdaptiveColumn1D:
 
         def limit(U: Array) -> int:
             n = 0
-            if kind in ("tvb", "venkat") and t.p > 0:
+            if kind in ("tvb", "venkat", "venkat_fused") and t.p > 0:
                 n += self._slope_limit(U, kind, tvb_M, venkat_K)
             if kind != "none":
                 n += bounds_limiter(U, t)
@@ -187,7 +187,7 @@ class AdaptiveColumn1D:
     def _slope_limit(self, U: Array, kind: str, M: float, K: float) -> int:
         """The 1-D slope limiters of ``limiters.py`` with the element sizes ``h_j`` (their
         thresholds take one value per element)."""
-        if kind == "venkat":
+        if kind != "tvb":  # venkat, venkat_fused (the same on a line)
             return venkat_limiter_1d(U, self.tables, self.h, K, self.backend)
         return tvb_limiter_1d(U, self.tables, self.h, M, self.backend)
 

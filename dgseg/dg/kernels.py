@@ -810,6 +810,105 @@ def venkat_2d_kernel(U, mean, slope_x, slope_z, one, lin_x, lin_z, eps2x, eps2z,
     return count
 
 
+@numba.njit(cache=True, fastmath=_FM, inline="always")
+def _venkat_lean(s, dp, dm, eps2):
+    """:func:`_venkat` without its divisions where a face's factor is 1 (``num >= den``, the
+    room ``b`` to the neighbour at least twice the moment ``a``: flat parts of a section)."""
+    a = abs(s)
+    sg = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+    out = 1.0
+    for d in (dp, dm):
+        b = max(d * sg, 0.0)
+        num = b * b + eps2 + 2.0 * a * b
+        den = b * b + 2.0 * a * a + a * b + eps2
+        if num < den:
+            out = min(out, num / den)
+    return out
+
+
+@_pjit
+def venkat_bounds_2d_kernel(
+    U, mean, slope_x, slope_z, one, lin_x, lin_z, eps2x, eps2z, inflow_means, m, lo, hi
+):
+    """The smooth slope limiter and the Zhang-Shu bounds in one pass, for a basis whose
+    coefficients bound the element's values (p = 1: the vertex hats; ``solver.limiter =
+    "venkat_fused"``, ``limiters.venkat_bounds_limiter_2d``), in place; count of the elements
+    changed by either (as ``venkat`` then ``bounds`` count them).
+
+    The same two maps as :func:`venkat_2d_kernel` followed by :func:`bounds_kernel`, equal to
+    round-off (not bit for bit), without the work that a segregated section does not need:
+
+    * an element whose two factors are 1 (its slopes have room to both neighbouring means: most
+      of the section, flat at 0 or 1) is not rewritten (``venkat`` rewrites it as
+      ``mean + (U - mean)``, which moves it by round-off), and no division is made for it;
+    * the bounds step works on the element in registers, with the mean of before the slope
+      limiter (the limiter keeps it; ``bounds`` recomputes it from the limited coefficients);
+    * the element's range at the check points is that of its coefficients: every check point's
+      row of ``Vc`` is a convex combination and the vertices are check points, so the
+      smallest and largest coefficient are the range, exactly.  (``bounds_kernel`` skips only
+      blocks of 128 elements proven inside by a bound with a margin of 1e-14; in a section,
+      where a third of the elements sit at 0 or 1 to round-off, it evaluates all 25 check
+      points of every element.)
+    """
+    nz, nx, nb = U.shape
+    for j in prange(nz):
+        for i in range(nx):
+            t = 0.0
+            for b in range(nb):
+                t += mean[b] * U[j, i, b]
+            m[j, i] = t
+    count = 0
+    for j in prange(nz):
+        w = np.empty(nb)
+        for i in range(nx):
+            sx = 0.0
+            sz = 0.0
+            for b in range(nb):
+                u = U[j, i, b]
+                w[b] = u
+                sx += slope_x[b] * u
+                sz += slope_z[b] * u
+            mij = m[j, i]
+            left = inflow_means[j] if i == 0 else m[j, i - 1]
+            right = m[j, i + 1] if i < nx - 1 else 0.0
+            dpx, dmx = _differences(mij, left, right, True, i < nx - 1)
+            below = m[j - 1, i] if j > 0 else 0.0
+            above = m[j + 1, i] if j < nz - 1 else 0.0
+            dpz, dmz = _differences(mij, below, above, j > 0, j < nz - 1)
+            fx = _venkat_lean(sx, dpx, dmx, eps2x)
+            fz = _venkat_lean(sz, dpz, dmz, eps2z)
+            th = min(fx, fz)
+            changed = th < 1.0
+            if changed:
+                for b in range(nb):
+                    mp = mij * one[b]
+                    lx = sx * lin_x[b]
+                    lz = sz * lin_z[b]
+                    w[b] = mp + fx * lx + fz * lz + th * (w[b] - mp - lx - lz)
+                count += 1
+            vmin = w[0]
+            vmax = w[0]
+            for b in range(1, nb):
+                vmin = min(vmin, w[b])
+                vmax = max(vmax, w[b])
+            if vmin < lo or vmax > hi:  # NaN compares False: it survives, as in the reference
+                mc = min(max(mij, lo), hi)
+                th_hi = (hi - mc) / (vmax - mc) if vmax > hi else 1.0
+                th_lo = (mc - lo) / (mc - vmin) if vmin < lo else 1.0
+                tb = min(max(min(th_hi, th_lo), 0.0), 1.0)
+                if not np.isfinite(tb):
+                    tb = 0.0
+                for b in range(nb):
+                    mp = mij * one[b]  # keep the mean: mass is conserved exactly
+                    w[b] = mp + tb * (w[b] - mp)
+                changed = True
+                count += 1
+            if changed:
+                for b in range(nb):
+                    U[j, i, b] = w[b]
+    return count
+
+
 # ---------------------------------------------------------------------------------------------
 # Runge-Kutta stage: out = c1 (Ui + dt L) + c0 U
 # ---------------------------------------------------------------------------------------------

@@ -25,11 +25,17 @@
 * ``venkat`` (the default of ``solver.limiter``): the smooth slope limiter of Venkatakrishnan
   (1995), followed by ``bounds``; see "The smooth limiter" below for why it is the default.
 
+* ``venkat_fused``: ``venkat`` with the smooth limiter and ``bounds`` fused into one pass over
+  the section (``venkat_bounds_limiter_2d``), which skips the work the flat parts of a
+  segregated section do not need; at p = 1 equal to ``venkat`` to round-off, not bit for bit,
+  hence a value of its own; at p >= 2 and on a line (column, psi mesh of the steady mode) it
+  is ``venkat``.
+
 * ``subcell``: the sub-cell shock capturing of ``subcell.py`` (Hennemann et al. 2021): the
   shock is handled in the right-hand side, which blends DG with finite volumes on the
   Gauss-Lobatto sub-cells of each element; the stage limiter is then ``bounds`` alone.
 
-All four are chosen in one place, :func:`stage_limiter`, for the column, the section and the
+All five are chosen in one place, :func:`stage_limiter`, for the column, the section and the
 psi mesh of the x-marching steady mode.
 
 The fast path (``backend = "numba"``, the default of ``kernels.default_backend()``) runs the
@@ -326,7 +332,54 @@ def venkat_limiter_2d(
     return int(np.count_nonzero(theta < 1.0))
 
 
-LIMITERS = ("none", "bounds", "tvb", "venkat", "subcell")
+def _convex_check_points(t: Tables1D | Tables2D) -> bool:
+    """Whether every check point's value is a convex combination of the coefficients and
+    every coefficient is the value at a check point (p = 1: the vertex hats), so that the
+    smallest and largest coefficient are the element's range at the check points."""
+    Vc = t.Vc
+    rows_convex = bool(np.all(Vc >= 0.0) and np.allclose(Vc.sum(axis=1), 1.0, atol=1e-14))
+    unit = np.isclose(Vc, 1.0, atol=1e-15) & (np.abs(Vc).sum(axis=1, keepdims=True) <= 1 + 1e-15)
+    return rows_convex and bool(np.all(unit.any(axis=0)))
+
+
+def venkat_bounds_limiter_2d(
+    U: Array,
+    t: Tables2D,
+    hx: float,
+    hz: float,
+    K: float,
+    inflow_means: Array,
+    lo: float = 0.0,
+    hi: float = 1.0,
+    backend: str | None = None,
+) -> int:
+    """``venkat_limiter_2d`` then ``bounds_limiter`` (``solver.limiter = "venkat_fused"``), in
+    place; returns the elements changed by either.
+
+    Where the coefficients bound the element's values (p = 1), the numba backend runs both in
+    one pass (``kernels.venkat_bounds_2d_kernel``), equal to the two limiters to round-off, not
+    bit for bit: it leaves alone the elements both limiters would keep instead of rewriting
+    them, and reads the range of an element from its coefficients (the vertex values).  For
+    p >= 2 a fused pass, which has to evaluate the check points element by element, measured
+    no faster than the two blocked kernels (``docs/performance.md``, "Section speed"), so
+    those run, and the result is ``venkat``'s bit for bit; so is the numpy backend's.
+    """
+    if t.p == 0:
+        return 0
+    k = _kernel_tables(t)
+    if "convex" not in k:
+        k["convex"] = _convex_check_points(t)
+    if _fast(U, backend) and U.ndim == 3 and k["convex"]:
+        m = np.empty(U.shape[:2])
+        gm = np.ascontiguousarray(np.broadcast_to(inflow_means, (U.shape[0],)), dtype=float)
+        args = (k["mean"], k["slope_x"], k["slope_z"], k["one"], k["lin_x"], k["lin_z"])
+        eps2x, eps2z = (K * hx) ** 3, (K * hz) ** 3
+        return int(kernels.venkat_bounds_2d_kernel(U, *args, eps2x, eps2z, gm, m, lo, hi))
+    n = venkat_limiter_2d(U, t, hx, hz, K, inflow_means, backend=backend)
+    return n + bounds_limiter(U, t, lo, hi, backend=backend)
+
+
+LIMITERS = ("none", "bounds", "tvb", "venkat", "subcell", "venkat_fused")
 
 
 def stage_limiter(
@@ -357,9 +410,12 @@ def stage_limiter(
             return lambda U: (
                 tvb_limiter_2d(U, t, hx, hz, tvb_M, inflow_means) + bounds_limiter(U, t)
             )
+        if kind == "venkat_fused":
+            return lambda U: venkat_bounds_limiter_2d(U, t, hx, hz, venkat_K, inflow_means)
         return lambda U: (
             venkat_limiter_2d(U, t, hx, hz, venkat_K, inflow_means) + bounds_limiter(U, t)
         )
     if kind == "tvb":
         return lambda U: tvb_limiter_1d(U, t, h, tvb_M) + bounds_limiter(U, t)
+    # venkat and venkat_fused: on a line the two limiters are already cheap (docs/performance.md)
     return lambda U: venkat_limiter_1d(U, t, h, venkat_K) + bounds_limiter(U, t)
