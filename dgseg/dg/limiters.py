@@ -379,6 +379,34 @@ def venkat_bounds_limiter_2d(
     return n + bounds_limiter(U, t, lo, hi, backend=backend)
 
 
+def _venkat_fused_2d(
+    t: Tables2D, hx: float, hz: float, K: float, inflow_means: Array
+) -> Callable[[Array], int]:
+    """:func:`venkat_bounds_limiter_2d` as a stage limiter: the kernel's arguments (tables,
+    thresholds, the inflow means, scratch for the means) made once, not at every stage (they
+    cost a third of the kernel's time on 80 x 40 elements)."""
+    if t.p == 0:
+        return lambda U: 0
+    k = _kernel_tables(t)
+    if "convex" not in k:
+        k["convex"] = _convex_check_points(t)
+    gm = np.ascontiguousarray(inflow_means, dtype=float)
+    eps2x, eps2z = (K * hx) ** 3, (K * hz) ** 3
+    tabs = (k["mean"], k["slope_x"], k["slope_z"], k["one"], k["lin_x"], k["lin_z"])
+    scratch: dict[tuple[int, ...], Array] = {}
+    kernel = kernels.venkat_bounds_2d_kernel
+
+    def limit(U: Array) -> int:
+        if not (k["convex"] and _fast(U, None) and U.ndim == 3 and gm.shape == U.shape[:1]):
+            return venkat_bounds_limiter_2d(U, t, hx, hz, K, inflow_means)
+        m = scratch.get(U.shape)
+        if m is None:
+            m = scratch[U.shape] = np.empty(U.shape[:2])
+        return int(kernel(U, *tabs, eps2x, eps2z, gm, m, 0.0, 1.0))
+
+    return limit
+
+
 LIMITERS = ("none", "bounds", "tvb", "venkat", "subcell", "venkat_fused")
 
 
@@ -411,7 +439,7 @@ def stage_limiter(
                 tvb_limiter_2d(U, t, hx, hz, tvb_M, inflow_means) + bounds_limiter(U, t)
             )
         if kind == "venkat_fused":
-            return lambda U: venkat_bounds_limiter_2d(U, t, hx, hz, venkat_K, inflow_means)
+            return _venkat_fused_2d(t, hx, hz, venkat_K, inflow_means)
         return lambda U: (
             venkat_limiter_2d(U, t, hx, hz, venkat_K, inflow_means) + bounds_limiter(U, t)
         )
