@@ -522,6 +522,26 @@ def subcell_table(d: dict) -> list[str]:
     return out
 
 
+def section_limiters_table(d: dict) -> list[str]:
+    """docs/performance.md, Section speed: one stage limiter call against one RHS."""
+    return [
+        f"| {r['p']} | {r['mesh']} | {r['venkat_us']:.0f} | {r['fused_us']:.0f} | "
+        f"{r['speedup']:.2f}x | {r['rhs_us']:.0f} | {r['max_difference']:.1e} | "
+        f"{r['cheap_inside_fraction']:.2f} | {r['blocks_skipped']} of {r['blocks']} |"
+        for r in d["rows"]
+    ]
+
+
+def section_speed_table(d: dict) -> list[str]:
+    """docs/performance.md, Section speed: the section to its steady state per configuration."""
+    return [
+        f"| {r['p']} | {r['mesh']} | {r['limiter']} | {r['integrator']} | {r['cpu_median']:.3g} | "
+        f"{r['steps']} | {r['rhs']} | {r['rhs_ratio']:.2f} | {r['cpu_per_rhs_dof']:.2e} | "
+        f"{r['final_time']:.2f} | {r['l1']:.3e} | {r['speedup']:.2f}x |"
+        for r in d["rows"]
+    ]
+
+
 # (document, results files, row builder): every row the builder makes must be in the document
 TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("README.md", ("stability.json",), stability_table),
@@ -537,6 +557,8 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
+    ("docs/performance.md", ("section_speed_limiters.json",), section_limiters_table),
+    ("docs/performance.md", ("section_speed.json",), section_speed_table),
     (
         "docs/dpm.md",
         (
@@ -598,6 +620,19 @@ BAG_3772AF6 = "git:3772af6:benchmarks/results/fig2_bagnold.json"
 STEADY_DOC = "docs/steady.md"
 NUMERICS = "docs/numerics.md"
 INTEG = "integrators.json"
+
+
+SPEED = "section_speed.json"
+LIMS = "section_speed_limiters.json"
+
+
+def _xing(p: int, limiter: str, integrator: str, key: str = "cpu") -> Callable[[dict], float]:
+    """CPU s (or speed-up) at L1 = 1e-2 of one configuration of section_speed.json."""
+    return lambda d: next(
+        c
+        for c in d["crossings_1e-2"]
+        if (c["p"], c["limiter"], c["integrator"]) == (p, limiter, integrator)
+    )[key]
 
 
 def _integ(problem: str, p: int, integrator: str, dt: str = "global") -> str:
@@ -1063,6 +1098,40 @@ CLAIMS: list[Claim] = [
         V("adaptive_column.json", "adaptation_elements", "{}"),
     ),
     # docs/numerics.md, Time: the schemes and the local step (benchmarks/integrators.py)
+    # docs/performance.md, Section speed (benchmarks/section_speed.py)
+    C(
+        PERF,
+        "the same load (this run's load average at its end was {} on the 2 cores)",
+        V(SPEED, "machine.load_average[0]", "{:.0f}"),
+    ),
+    C(PERF, "within each of {} rounds", V(SPEED, "rounds", "{}")),
+    C(PERF, "section_speed_limiters.json`, {} alternating calls", V(LIMS, "repeats", "{}")),
+    C(
+        PERF,
+        "p = 0 with `ssprk10_2` about {} s CPU against {} s with `ssprk3` ({}x); p = 1 with "
+        "`venkat_fused` and `ssprk3_2` about {} s against {} s ({}x)",
+        V(SPEED, _xing(0, "venkat", "ssprk10_2"), "{:.1f}"),
+        V(SPEED, _xing(0, "venkat", "ssprk3"), "{:.1f}"),
+        V(SPEED, _xing(0, "venkat", "ssprk10_2", "speedup"), "{:.2f}"),
+        V(SPEED, _xing(1, "venkat_fused", "ssprk3_2"), "{:.1f}"),
+        V(SPEED, _xing(1, "venkat", "ssprk3"), "{:.2f}"),
+        V(SPEED, _xing(1, "venkat_fused", "ssprk3_2", "speedup"), "{:.2f}"),
+    ),
+    C(
+        PERF,
+        "the PyClaw peer needed about {} s to the same error in the work-precision run above (a "
+        "different run, at load {}, so the ratio, about {}x, is indicative)",
+        V(WP, _cx("xz", "pointwise", "peer", "1e-02"), "{:.2f}"),
+        V(WP, "machine.load_average[0]", "{:.1f}"),
+        V(
+            (SPEED, WP),
+            lambda ds: (
+                _xing(0, "venkat", "ssprk10_2")(ds[0])
+                / _cx("xz", "pointwise", "peer", "1e-02")(ds[1])
+            ),
+            "{:.1f}",
+        ),
+    ),
     C(
         NUMERICS,
         "`ssprk3_2` takes {} of the right-hand sides of `ssprk3` on the 200-element shocked column "

@@ -10,13 +10,19 @@ rounds.  L1 is :func:`dgseg.problems.l1_error_section` (pointwise, against the e
 solution), as in ``work_precision.py``.
 
     python benchmarks/section_speed.py [--rounds 3] [--quick] [--outdir DIR]
+    python benchmarks/section_speed.py --limiters [--repeats 300]
+    python benchmarks/section_speed.py --report   # summary and crossings again, from the JSON
 
-Writes benchmarks/results/section_speed.json.
+Writes benchmarks/results/section_speed.json.  ``--limiters`` times one stage limiter call
+instead (``venkat`` = the smooth limiter then the bounds limiter, against ``venkat_fused``,
+alternating call by call on copies of the same state: the section at t = 1, 80 x 40 and
+160 x 80, p = 1 and 2) beside one RHS, and writes section_speed_limiters.json.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import time
 
@@ -124,6 +130,127 @@ def measure(plan, rounds: int) -> list[dict]:
     return rows
 
 
+def measure_limiters(repeats: int) -> list[dict]:
+    """CPU seconds per call of the two stage limiters and of the RHS on the section at t = 1."""
+    import numpy as np
+
+    import dgseg
+    from dgseg.dg.limiters import stage_limiter, venkat_limiter_2d
+    from dgseg.problems import section_case
+
+    C.set_threads(1)
+    rows = []
+    for p, nz in ((1, 40), (1, 80), (2, 40)):
+        case = section_case(
+            flow__alpha=0.5,
+            mesh__nx=2 * nz,
+            mesh__nz=nz,
+            solver__order=p,
+            time__end=1.0,
+            time__steady_tol=0.0,
+            output__every=20.0,
+        )
+        res = dgseg.run(case, write=False, quiet=True)
+        semi, t = res.semi, res.semi.tables
+        im = (semi.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
+        U0 = res.U.copy()
+        lims = {
+            kind: stage_limiter(kind, t, (semi.hx, semi.hz), venkat_K=5.0, inflow_means=im)
+            for kind in ("venkat", "venkat_fused")
+        }
+        times = {kind: [] for kind in lims}
+        times["rhs"] = []
+        out = {}
+        for kind, f in lims.items():  # warm-up, and the answers
+            out[kind] = U0.copy()
+            f(out[kind])
+        for _ in range(repeats):
+            for kind, f in lims.items():
+                U = U0.copy()
+                c0 = time.process_time()
+                f(U)
+                times[kind].append(time.process_time() - c0)
+            c0 = time.process_time()
+            semi.rhs(U0)
+            times["rhs"].append(time.process_time() - c0)
+        med = {k: statistics.median(v) for k, v in times.items()}
+        # the elements the bounds step has to scale: after the smooth limiter, outside [0, 1]
+        # at a check point
+        smooth = U0.copy()
+        venkat_limiter_2d(smooth, t, semi.hx, semi.hz, 5.0, im)
+        vals = smooth @ t.Vc.T
+        outside = (vals.min(axis=-1) < 0.0) | (vals.max(axis=-1) > 1.0)
+        # the cheap bound of bounds_kernel: inside with its margin 1e-14 (what lets it skip)
+        E = smooth.reshape(-1, t.nb)
+        mm = E @ t.mean
+        dev = (np.abs(E - mm[:, None] * t.one) * np.abs(t.Vc).max(axis=0)).sum(axis=1)
+        cheap = (mm - dev > 1e-14) & (mm + dev < 1.0 - 1e-14)
+        nblk = -(-cheap.size // 128)
+        skipped = sum(bool(cheap[128 * b : 128 * (b + 1)].all()) for b in range(nblk))
+        rows.append(
+            {
+                "p": p,
+                "mesh": f"{2 * nz}x{nz}",
+                "elements": 2 * nz * nz,
+                "venkat_us": 1e6 * med["venkat"],
+                "fused_us": 1e6 * med["venkat_fused"],
+                "rhs_us": 1e6 * med["rhs"],
+                "speedup": med["venkat"] / med["venkat_fused"],
+                "max_difference": float(np.max(np.abs(out["venkat"] - out["venkat_fused"]))),
+                "bit_identical": bool(np.array_equal(out["venkat"], out["venkat_fused"])),
+                "outside_fraction": float(outside.mean()),
+                "cheap_inside_fraction": float(cheap.mean()),
+                "blocks_skipped": skipped,
+                "blocks": nblk,
+                "check_points": int(t.Vc.shape[0]),
+            }
+        )
+    return rows
+
+
+def crossings(rows: list[dict], target: float = 1e-2) -> list[dict]:
+    """Per (p, limiter, integrator): the CPU time at which L1 crosses ``target``, log-log
+    interpolated between the two bracketing meshes (as ``work_precision.py`` does), or None."""
+    import math
+
+    out = []
+    keys = sorted({(r["p"], r["limiter"], r["integrator"]) for r in rows})
+    for key in keys:
+        rs = sorted(
+            (r for r in rows if (r["p"], r["limiter"], r["integrator"]) == key),
+            key=lambda r: r["nz"],
+        )
+        cpu = None
+        for a, b in zip(rs, rs[1:], strict=False):
+            if a["l1"] > target >= b["l1"]:
+                s = math.log(b["cpu_median"] / a["cpu_median"]) / math.log(b["l1"] / a["l1"])
+                cpu = a["cpu_median"] * (target / a["l1"]) ** s
+                break
+        if cpu is None and rs and rs[0]["l1"] <= target:
+            cpu = rs[0]["cpu_median"]
+        out.append({"p": key[0], "limiter": key[1], "integrator": key[2], "cpu": cpu})
+    default = {c["p"]: c["cpu"] for c in out if (c["limiter"], c["integrator"]) == DEFAULT}
+    for c in out:
+        d = default.get(c["p"])
+        c["speedup"] = d / c["cpu"] if (d and c["cpu"]) else None
+    return out
+
+
+LCOLS = [
+    ("p", "p", "{}"),
+    ("mesh", "mesh", ""),
+    ("venkat_us", "venkat + bounds us", "{:.0f}"),
+    ("fused_us", "venkat_fused us", "{:.0f}"),
+    ("speedup", "speed-up", "{:.2f}x"),
+    ("rhs_us", "RHS us", "{:.0f}"),
+    ("max_difference", "max |difference|", "{:.1e}"),
+    ("outside_fraction", "outside [0, 1]", "{:.2f}"),
+    ("cheap_inside_fraction", "proven inside", "{:.2f}"),
+    ("blocks_skipped", "blocks skipped", "{}"),
+    ("blocks", "of", "{}"),
+]
+
+
 def summary(rows: list[dict]) -> dict:
     """Per (p, mesh): the default and the fastest configuration, CPU and L1 of both."""
     out = {}
@@ -164,16 +291,47 @@ COLS = [
 ]
 
 
+XCOLS = [
+    ("p", "p", "{}"),
+    ("limiter", "limiter", ""),
+    ("integrator", "integrator", ""),
+    ("cpu", "CPU s at L1 = 1e-2", "{:.3g}"),
+    ("speedup", "speed-up", "{:.2f}x"),
+]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="20 x 10 only, one round")
     ap.add_argument("--outdir", default=None)
+    ap.add_argument("--limiters", action="store_true", help="time the stage limiters alone")
+    ap.add_argument("--report", action="store_true", help="summary from the JSON, no runs")
+    ap.add_argument("--repeats", type=int, default=300)
     args = ap.parse_args()
+    if args.limiters:
+        rows = measure_limiters(args.repeats)
+        print(C.table(rows, LCOLS))
+        data = {**C.record(), "repeats": args.repeats, "rows": rows}
+        print(f"wrote {C.write_json('section_speed_limiters', data, args.outdir, False)}")
+        return
+    if args.report:  # recompute the summary and the crossings from the JSON, no runs
+        path = (C.RESULTS if args.outdir is None else C.pathlib.Path(args.outdir)) / (
+            "section_speed.json"
+        )
+        data = json.loads(path.read_text())
+        data["summary"] = summary(data["rows"])
+        data["crossings_1e-2"] = crossings(data["rows"])
+        path.write_text(json.dumps(data, indent=2) + "\n")
+        print(C.table(data["crossings_1e-2"], XCOLS))
+        print(f"updated {path}")
+        return
     plan = QUICK_PLAN if args.quick else PLAN
     rows = measure(plan, 1 if args.quick else args.rounds)
     print(C.table(rows, COLS))
     data = {**C.record(), "rounds": args.rounds, "rows": rows, "summary": summary(rows)}
+    data["crossings_1e-2"] = crossings(rows)
+    print(C.table(data["crossings_1e-2"], XCOLS))
     path = C.write_json("section_speed", data, args.outdir, args.quick)
     print(f"wrote {path}")
 
