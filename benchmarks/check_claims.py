@@ -532,6 +532,15 @@ def section_limiters_table(d: dict) -> list[str]:
     ]
 
 
+def section_lean_table(d: dict) -> list[str]:
+    """docs/performance.md, Section speed: a p = 0 RHS with two face points against one."""
+    return [
+        f"| {r['mesh']} | {r['two_points_us']:.0f} | {r['one_point_us']:.0f} | "
+        f"{r['speedup']:.2f}x | {r['max_relative_difference']:.1e} |"
+        for r in d["lean_p0_rhs"]
+    ]
+
+
 def section_speed_table(d: dict) -> list[str]:
     """docs/performance.md, Section speed: the section to its steady state per configuration."""
     return [
@@ -559,6 +568,7 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
     ("docs/performance.md", ("section_speed_limiters.json",), section_limiters_table),
     ("docs/performance.md", ("section_speed.json",), section_speed_table),
+    ("docs/performance.md", ("section_speed_limiters.json",), section_lean_table),
     (
         "docs/dpm.md",
         (

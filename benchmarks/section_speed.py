@@ -16,7 +16,8 @@ solution), as in ``work_precision.py``.
 Writes benchmarks/results/section_speed.json.  ``--limiters`` times one stage limiter call
 instead (``venkat`` = the smooth limiter then the bounds limiter, against ``venkat_fused``,
 alternating call by call on copies of the same state: the section at t = 1, 80 x 40 and
-160 x 80, p = 1 and 2) beside one RHS, and writes section_speed_limiters.json.
+160 x 80, p = 1 and 2) beside one RHS, and one p = 0 RHS with two face points against one
+(``dgseg.dg.section_lean``), and writes section_speed_limiters.json.
 """
 
 from __future__ import annotations
@@ -208,6 +209,50 @@ def measure_limiters(repeats: int) -> list[dict]:
     return rows
 
 
+def measure_lean_rhs(repeats: int) -> list[dict]:
+    """CPU seconds per p = 0 RHS with two face points (the default) and one
+    (``dg.section_lean``), alternating, on the section at t = 1; and their largest difference."""
+    import numpy as np
+
+    import dgseg
+    from dgseg.dg.section_lean import lean_section
+    from dgseg.problems import section_case
+
+    rows = []
+    for nz in (80, 160):
+        case = section_case(
+            flow__alpha=0.5,
+            mesh__nx=2 * nz,
+            mesh__nz=nz,
+            solver__order=0,
+            time__end=1.0,
+            time__steady_tol=0.0,
+            output__every=20.0,
+        )
+        res = dgseg.run(case, write=False, quiet=True)
+        semi, U = res.semi, res.U.copy()
+        lean = lean_section(semi)
+        (a, ra), (b, rb) = semi.rhs(U), lean.rhs(U)
+        times = {"two": [], "one": []}
+        for _ in range(repeats):
+            for key, s in (("two", semi), ("one", lean)):
+                c0 = time.process_time()
+                s.rhs(U)
+                times[key].append(time.process_time() - c0)
+        two, one = (statistics.median(times[k]) for k in ("two", "one"))
+        rows.append(
+            {
+                "mesh": f"{2 * nz}x{nz}",
+                "two_points_us": 1e6 * two,
+                "one_point_us": 1e6 * one,
+                "speedup": two / one,
+                "max_relative_difference": float(np.max(np.abs(a - b)) / np.max(np.abs(a))),
+                "inflow_relative_difference": abs(ra - rb) / abs(ra),
+            }
+        )
+    return rows
+
+
 def crossings(rows: list[dict], target: float = 1e-2) -> list[dict]:
     """Per (p, limiter, integrator): the CPU time at which L1 crosses ``target``, log-log
     interpolated between the two bracketing meshes (as ``work_precision.py`` does), or None."""
@@ -312,7 +357,9 @@ def main() -> None:
     if args.limiters:
         rows = measure_limiters(args.repeats)
         print(C.table(rows, LCOLS))
-        data = {**C.record(), "repeats": args.repeats, "rows": rows}
+        lean = measure_lean_rhs(args.repeats)
+        print(C.table(lean, [(k, k, "" if k == "mesh" else "{:.3g}") for k in lean[0]]))
+        data = {**C.record(), "repeats": args.repeats, "rows": rows, "lean_p0_rhs": lean}
         print(f"wrote {C.write_json('section_speed_limiters', data, args.outdir, False)}")
         return
     if args.report:  # recompute the summary and the crossings from the JSON, no runs
