@@ -15,14 +15,27 @@
   the scaled version converges to round-off (1e-15).  At a boundary without neighbour the other
   difference is used twice; at the inflow the inflow data act as the neighbour.  ``M = 0`` is the
   TVD minmod limiter.
+  The limited coefficients have the old mean only up to round-off, and next to 1 that error
+  has a sign bias (doubles are twice as far apart above 1 as below): applied at every stage to
+  cells at 1 fed by the top wall, the means of the graded column at nz = 3200, p = 1 crept above
+  1 by 1e-10 by t = 0.24 and the run stopped as diverged.  So where a limited element's mean
+  comes out beyond [0, 1], its defect is added back along the constant: the mean is the one it
+  had (to an ulp of the defect), inside [0, 1].  Every other element keeps the bits it had
+  before this fix (a mean inside [0, 1] may still move by an ulp, without a bias that matters).
 * ``venkat`` (the default of ``solver.limiter``): the smooth slope limiter of Venkatakrishnan
   (1995), followed by ``bounds``; see "The smooth limiter" below for why it is the default.
+
+* ``venkat_fused``: ``venkat`` with the smooth limiter and ``bounds`` fused into one pass over
+  the section (``venkat_bounds_limiter_2d``), which skips the work the flat parts of a
+  segregated section do not need; at p = 1 equal to ``venkat`` to round-off, not bit for bit,
+  hence a value of its own; at p >= 2 and on a line (column, psi mesh of the steady mode) it
+  is ``venkat``.
 
 * ``subcell``: the sub-cell shock capturing of ``subcell.py`` (Hennemann et al. 2021): the
   shock is handled in the right-hand side, which blends DG with finite volumes on the
   Gauss-Lobatto sub-cells of each element; the stage limiter is then ``bounds`` alone.
 
-All four are chosen in one place, :func:`stage_limiter`, for the column, the section and the
+All five are chosen in one place, :func:`stage_limiter`, for the column, the section and the
 psi mesh of the x-marching steady mode.
 
 The fast path (``backend = "numba"``, the default of ``kernels.default_backend()``) runs the
@@ -193,6 +206,7 @@ def tvb_limiter_1d(
         mean_part = m[bad, None] * t.one
         lin = s[bad, None] * t.lin
         U[bad] = mean_part + s_new[bad, None] * t.lin + theta * (U[bad] - mean_part - lin)
+        U[bad] = _restore_means(U[bad], m[bad], t)
     return int(bad.sum())
 
 
@@ -226,8 +240,20 @@ def tvb_limiter_2d(
         lin_new = sx_new[bad, None] * t.lin_x + sz_new[bad, None] * t.lin_z
         theta = np.minimum(_ratio(sx_new[bad], sx[bad]), _ratio(sz_new[bad], sz[bad]))[:, None]
         mean_part = m[bad, None] * t.one
-        U[bad] = mean_part + lin_new + theta * (Ub - mean_part - lin)
+        U[bad] = _restore_means(mean_part + lin_new + theta * (Ub - mean_part - lin), m[bad], t)
     return int(bad.sum())
+
+
+def _restore_means(Ub: Array, m: Array, t: Tables1D | Tables2D) -> Array:
+    """``Ub`` (limited elements, (n, nb)) with the means that came out beyond [0, 1] put back
+    to ``m`` (the kernels' ``_restore_mean``; module docstring, ``tvb``)."""
+    for _ in range(3):
+        mn = Ub @ t.mean
+        off = ((mn < 0.0) | (mn > 1.0)) & (mn != m)
+        if not off.any():
+            break
+        Ub[off] += (m[off] - mn[off])[:, None] * t.one
+    return Ub
 
 
 def _ratio(new: Array, old: Array) -> Array:
@@ -306,7 +332,82 @@ def venkat_limiter_2d(
     return int(np.count_nonzero(theta < 1.0))
 
 
-LIMITERS = ("none", "bounds", "tvb", "venkat", "subcell")
+def _convex_check_points(t: Tables1D | Tables2D) -> bool:
+    """Whether every check point's value is a convex combination of the coefficients and
+    every coefficient is the value at a check point (p = 1: the vertex hats), so that the
+    smallest and largest coefficient are the element's range at the check points."""
+    Vc = t.Vc
+    rows_convex = bool(np.all(Vc >= 0.0) and np.allclose(Vc.sum(axis=1), 1.0, atol=1e-14))
+    unit = np.isclose(Vc, 1.0, atol=1e-15) & (np.abs(Vc).sum(axis=1, keepdims=True) <= 1 + 1e-15)
+    return rows_convex and bool(np.all(unit.any(axis=0)))
+
+
+def venkat_bounds_limiter_2d(
+    U: Array,
+    t: Tables2D,
+    hx: float,
+    hz: float,
+    K: float,
+    inflow_means: Array,
+    lo: float = 0.0,
+    hi: float = 1.0,
+    backend: str | None = None,
+) -> int:
+    """``venkat_limiter_2d`` then ``bounds_limiter`` (``solver.limiter = "venkat_fused"``), in
+    place; returns the elements changed by either.
+
+    Where the coefficients bound the element's values (p = 1), the numba backend runs both in
+    one pass (``kernels.venkat_bounds_2d_kernel``), equal to the two limiters to round-off, not
+    bit for bit: it leaves alone the elements both limiters would keep instead of rewriting
+    them, and reads the range of an element from its coefficients (the vertex values).  For
+    p >= 2 a fused pass, which has to evaluate the check points element by element, measured
+    no faster than the two blocked kernels (``docs/performance.md``, "Section speed"), so
+    those run, and the result is ``venkat``'s bit for bit; so is the numpy backend's.
+    """
+    if t.p == 0:
+        return 0
+    k = _kernel_tables(t)
+    if "convex" not in k:
+        k["convex"] = _convex_check_points(t)
+    if _fast(U, backend) and U.ndim == 3 and k["convex"]:
+        m = np.empty(U.shape[:2])
+        gm = np.ascontiguousarray(np.broadcast_to(inflow_means, (U.shape[0],)), dtype=float)
+        args = (k["mean"], k["slope_x"], k["slope_z"], k["one"], k["lin_x"], k["lin_z"])
+        eps2x, eps2z = (K * hx) ** 3, (K * hz) ** 3
+        return int(kernels.venkat_bounds_2d_kernel(U, *args, eps2x, eps2z, gm, m, lo, hi))
+    n = venkat_limiter_2d(U, t, hx, hz, K, inflow_means, backend=backend)
+    return n + bounds_limiter(U, t, lo, hi, backend=backend)
+
+
+def _venkat_fused_2d(
+    t: Tables2D, hx: float, hz: float, K: float, inflow_means: Array
+) -> Callable[[Array], int]:
+    """:func:`venkat_bounds_limiter_2d` as a stage limiter: the kernel's arguments (tables,
+    thresholds, the inflow means, scratch for the means) made once, not at every stage (they
+    cost a third of the kernel's time on 80 x 40 elements)."""
+    if t.p == 0:
+        return lambda U: 0
+    k = _kernel_tables(t)
+    if "convex" not in k:
+        k["convex"] = _convex_check_points(t)
+    gm = np.ascontiguousarray(inflow_means, dtype=float)
+    eps2x, eps2z = (K * hx) ** 3, (K * hz) ** 3
+    tabs = (k["mean"], k["slope_x"], k["slope_z"], k["one"], k["lin_x"], k["lin_z"])
+    scratch: dict[tuple[int, ...], Array] = {}
+    kernel = kernels.venkat_bounds_2d_kernel
+
+    def limit(U: Array) -> int:
+        if not (k["convex"] and _fast(U, None) and U.ndim == 3 and gm.shape == U.shape[:1]):
+            return venkat_bounds_limiter_2d(U, t, hx, hz, K, inflow_means)
+        m = scratch.get(U.shape)
+        if m is None:
+            m = scratch[U.shape] = np.empty(U.shape[:2])
+        return int(kernel(U, *tabs, eps2x, eps2z, gm, m, 0.0, 1.0))
+
+    return limit
+
+
+LIMITERS = ("none", "bounds", "tvb", "venkat", "subcell", "venkat_fused")
 
 
 def stage_limiter(
@@ -337,9 +438,12 @@ def stage_limiter(
             return lambda U: (
                 tvb_limiter_2d(U, t, hx, hz, tvb_M, inflow_means) + bounds_limiter(U, t)
             )
+        if kind == "venkat_fused":
+            return _venkat_fused_2d(t, hx, hz, venkat_K, inflow_means)
         return lambda U: (
             venkat_limiter_2d(U, t, hx, hz, venkat_K, inflow_means) + bounds_limiter(U, t)
         )
     if kind == "tvb":
         return lambda U: tvb_limiter_1d(U, t, h, tvb_M) + bounds_limiter(U, t)
+    # venkat and venkat_fused: on a line the two limiters are already cheap (docs/performance.md)
     return lambda U: venkat_limiter_1d(U, t, h, venkat_K) + bounds_limiter(U, t)
