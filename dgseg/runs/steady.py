@@ -57,6 +57,7 @@ from ..dg.adaptive_march import (
 from ..dg.callbacks import AdaptCallback, ProgressCallback, StationsCallback, admissibility_check
 from ..dg.fields import eval_basis_1d, eval_basis_2d, mass, output_mesh, phi_range
 from ..dg.limiters import bounds_limiter
+from ..dg.march_mesh import MarchField
 from ..dg.marching import PsiMarch1D, graded_faces, mapped_faces, uniform_faces
 from ..dg.semidiscretisation import Section2D
 from ..dg.tables import cfl_coefficient, gauss, tables_1d
@@ -368,6 +369,29 @@ def adaptive_raw(m: March) -> dict[str, Array]:
     }
 
 
+def march_field(semi: Section2D, m: March, length: float) -> MarchField:
+    """phi(x, z) of an adapted march at its own resolution (``dg/march_mesh.py``): station k's
+    tree and state over the x between the midpoints to its neighbours."""
+    vel = semi.velocity
+    return MarchField(m.x, m.trees, m.states, m.march.tables.p, length, vel.psi, vel.z_of_psi)
+
+
+@dataclass
+class SteadyResult(Result):
+    """The :class:`Result` of an adapted steady run: ``U``/``semi`` hold the projection onto the
+    case's ``nx x nz`` mesh (for the 2-D residual and a transient restart), while
+    :meth:`phi_at_points` answers from the adapted march itself (``field``), as the written
+    output does."""
+
+    field: MarchField | None = None
+
+    def phi_at_points(self, x: Array | None, z: Array) -> Array:
+        """phi of the adapted march at (x, z) (:meth:`MarchField.phi`)."""
+        if self.field is None:
+            return super().phi_at_points(x, z)
+        return self.field.phi(x, z)
+
+
 def residual_2d(semi: Section2D, U: Array) -> float:
     """Domain mean of |d(cell mean)/dt| of the 2-D scheme at U (0 for its own steady state)."""
     L, _ = semi.rhs(U)
@@ -441,6 +465,9 @@ def run_steady(
     }
     if adaptive:
         summary |= adaptive_summary(m)
+    field = march_field(semi, m, case.mesh.length) if adaptive else None
+    if field is not None:
+        summary["output_elements"] = field.elements
     if write:
         omesh = output_mesh(semi, case.output.subcells)
         writer = XdmfSeriesWriter(
@@ -448,7 +475,13 @@ def run_steady(
         )
         raw = {"coefficients": U, "psi_faces": m.march.faces, "march_x": m.x}
         raw |= adaptive_raw(m) if adaptive else {"march_coefficients": m.states}
-        writer.write_step(0.0, {"phi": omesh.values(U)}, raw)
+        if field is None:
+            writer.write_step(0.0, {"phi": omesh.values(U)}, raw)
+        else:  # the adapted march's own mesh, with the level of every cell
+            pts, cells, phi, level = field.output_mesh(case.output.subcells)
+            writer.write_step(
+                0.0, {"phi": phi}, raw, mesh=(pts, cells), cell_fields={"level": level}
+            )
     summary["wall_time"] = time.perf_counter() - start
     if write:
         write_summary(paths["json"], summary)
@@ -458,4 +491,6 @@ def run_steady(
             f"wall {summary['wall_time']:.2f} s",
             file=sys.stderr,
         )
+    if field is not None:
+        return SteadyResult(summary, paths, U=U, semi=semi, case=case, field=field)
     return Result(summary, paths, U=U, semi=semi, case=case)
