@@ -171,7 +171,8 @@ def test_run_writes_the_adapted_march(tmp_path):
     per = s["psi_elements_per_station"]
     assert len(per) == s["stations"] and per[0] >= 10 and s["psi_elements_max"] >= max(per)
     assert s["psi_dofs_max"] == 2 * s["psi_elements_max"] and s["psi_level_max"] == 3
-    assert s["elements_final"] == 100  # the 2-D output mesh, as for levels = 0
+    assert s["elements_final"] == 100  # the 2-D projection, as for levels = 0
+    assert s["output_elements"] == sum(per)  # the written mesh: every station's tree
     assert s["psi_elements"] == per[-1]
     with h5py.File(res.paths["h5"], "r") as f:
         raw = f["raw/000000"]
@@ -186,7 +187,7 @@ def test_run_writes_the_adapted_march(tmp_path):
         )
         assert np.allclose(np.append(tree.corner()[:, 0], 1.0), raw["psi_faces"][()])
         assert U.shape == (off[-1], 2)
-    # phi_at_points reads the 2-D projection, as for levels = 0
+    # phi_at_points answers from the march (tests/test_march_output.py checks the values)
     assert np.all(np.isfinite(res.phi_at_points(np.array([0.5]), np.array([0.5]))))
 
 
