@@ -89,12 +89,16 @@ def peer_rows(meshes: list[tuple[int, int]]) -> list[dict]:
 
 #: lower thresholds of the jump indicator for the Bagnold section, whose field is mostly smooth
 TIGHT = {"adapt.refine": 0.002, "adapt.coarsen": 0.0005}
+#: the column's thresholds (the [adapt] defaults), given explicitly: with a psi-dependent S the
+#: march's own defaults are TIGHT (``steady.march_thresholds``)
+COLUMN = {"adapt.refine": 0.02, "adapt.coarsen": 0.005}
 
 
 def bagnold_rows(top: int) -> dict:
     """Figure 2(e) parameters (Bagnold velocity and shear rate, M = 0.1, length 4, homogeneous
-    inflow; no exact solution): the adapted march on 15 equal psi elements (``[adapt]``
-    defaults, and :data:`TIGHT`) against the uniform and graded marches of the same finest h,
+    inflow; no exact solution): the adapted march on 15 equal psi elements (the column's
+    thresholds :data:`COLUMN`, and :data:`TIGHT`, the march's defaults here) against the
+    uniform and graded marches of the same finest h,
     all measured against a reference march (uniform psi mesh of 15 * 64 elements, as in
     ``tests/test_bagnold.py``) at the same stations."""
     from dgseg.runs.compose import build_semidiscretisation
@@ -128,7 +132,7 @@ def bagnold_rows(top: int) -> dict:
         for name in ("adaptive", "adaptive_tight", "uniform", "graded"):
             c0 = time.process_time()
             if name == "adaptive":
-                m = march_x_adaptive(c, semi, xs, levels=L)
+                m = march_x_adaptive(c.replace(COLUMN), semi, xs, levels=L)
             elif name == "adaptive_tight":  # thresholds 10x lower (TIGHT)
                 m = march_x_adaptive(c.replace(TIGHT), semi, xs, levels=L)
             else:

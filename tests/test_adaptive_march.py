@@ -230,3 +230,46 @@ def test_benchmark_quick_mode(tmp_path):
     assert last["adaptive"]["elements_max"] < last["uniform"]["elements"]
     assert all(r["adaptive"]["flux_balance"] < 1e-12 for r in data["rows"])
     assert len(data["bagnold"]["rows"]) == 2 and data["provenance"]["command"]
+
+
+def _bagnold(**changes):
+    base = dict(
+        flow__velocity="bagnold",
+        flow__shear_rate="bagnold",
+        flow__M=0.1,
+        flow__S=None,
+        flow__alpha=None,
+        mesh__length=4.0,
+        mesh__nx=20,
+        mesh__nz=15,
+        time__mode="steady",
+        adapt__every=2,
+    )
+    return section_case(**(base | changes))
+
+
+def test_bagnold_march_defaults_to_lower_thresholds():
+    """With a psi-dependent S and no threshold given, the march's thresholds are the [adapt]
+    defaults / 10 (``steady.march_thresholds``); a given one is kept; constant S is unchanged.
+    The lower thresholds keep the adapted march closer to the uniform psi mesh of the same
+    finest h than the column's thresholds do (L = 3; docs/steady.md section 6)."""
+    from dgseg.runs.steady import march_thresholds, march_x, station_values
+
+    case = _bagnold()
+    semi = build_semidiscretisation(case)
+    assert march_thresholds(case, semi) == pytest.approx((0.002, 0.0005), rel=1e-12)
+    given = case.replace({"adapt.refine": 0.02, "adapt.coarsen": 0.005})
+    assert march_thresholds(given, semi) == (0.02, 0.005)
+    flat = section_case(time__mode="steady", mesh__levels=2)
+    assert march_thresholds(flat, build_semidiscretisation(flat)) == (0.02, 0.005)
+    _, _, xs = x_quadrature(semi, 3)
+    uni = march_x(case, semi, xs, psi_mesh="uniform", refine=8)
+    psi = (np.arange(2000) + 0.5) / 2000
+    ref = station_values(uni, psi)
+
+    def diff(c) -> float:
+        m = march_x_adaptive(c, semi, xs, levels=3)
+        return float(np.abs(station_values(m, psi) - ref).mean())
+
+    d_low, d_col = diff(case), diff(given)
+    assert d_low < 0.7 * d_col, (d_low, d_col)

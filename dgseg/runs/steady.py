@@ -48,6 +48,7 @@ import numpy as np
 
 from ..case import Case
 from ..dg.adapt import Tree
+from ..dg.adaptive_column import INDICATORS, marks_from_indicator
 from ..dg.adaptive_march import (
     AdaptivePsiMarch1D,
     PsiStations,
@@ -73,12 +74,15 @@ from .compose import (
     make_limiter,
     with_subcell,
 )
-from .transient import adapt_marks
 
 Array = np.ndarray
 
 PSI_MESHES = ("graded", "mapped", "uniform")
 GRADED_FLOOR = 8  # graded mesh: no element shorter than 1 / (GRADED_FLOOR * n) in psi
+# adapted march with a psi-dependent S (the Bagnold shear rate): the [adapt] thresholds'
+# defaults times this, unless the case sets adapt.refine or adapt.coarsen (docs/steady.md
+# section 6: at the column's thresholds the error stops following the uniform mesh's from L = 4)
+VARYING_S_THRESHOLD_SCALE = 0.1
 
 
 @dataclass
@@ -220,6 +224,32 @@ def adaptive_psi_discretisation(
     return AdaptivePsiMarch1D(tables, n, L, semi.flux, S_of_psi=lambda psi: S_of_z(z_of_psi(psi)))
 
 
+def march_thresholds(case: Case, semi: Section2D) -> tuple[float, float]:
+    """``(refine, coarsen)`` of the adapted march: those of ``[adapt]``, except that with a
+    psi-dependent S (Bagnold) and neither key given in the case, the defaults times
+    :data:`VARYING_S_THRESHOLD_SCALE`.
+
+    Why: there most of the field is smooth (only the lower shock is a jump, ``docs/steady.md``
+    section 4) and its mean jumps stay below the column's threshold 0.02, so the jump indicator
+    leaves it coarse; measured on figure 2(e) (``benchmarks/adaptive_march.py``, 15 psi elements,
+    L = 5): L1 3.44e-3 at the column's thresholds, 1.70e-3 at 10x lower ones, against 1.61e-3 on
+    the uniform psi mesh of the same finest h (480 elements; the adapted one holds 111 at most).
+    A given threshold is the user's choice and is kept."""
+    a = case.adapt
+    given = case.data.get("_input", {}).get("adapt", {}) or {}
+    if semi.S_of_z is None or "refine" in given or "coarsen" in given:
+        return float(a.refine), float(a.coarsen)
+    return a.refine * VARYING_S_THRESHOLD_SCALE, a.coarsen * VARYING_S_THRESHOLD_SCALE
+
+
+def march_marks(case: Case, semi: Section2D):
+    """``(march, U) -> marks`` of the adapted march: the ``[adapt]`` indicator against
+    :func:`march_thresholds` (``dg.adaptive_column.marks_from_indicator``, as the column)."""
+    indicator = INDICATORS[case.adapt.indicator]
+    refine, coarsen = march_thresholds(case, semi)
+    return lambda semi_, U: marks_from_indicator(indicator(semi_, U), refine, coarsen)
+
+
 def march_x_adaptive(
     case: Case,
     semi: Section2D,
@@ -234,14 +264,15 @@ def march_x_adaptive(
     The inflow profile is projected on a mesh refined for it and for the shocks the first
     x-steps make (``adaptive_march.initial_march_mesh``: up to ``levels`` rounds), then the march
     adapts every ``adapt.every`` x-steps (``AdaptCallback``, steps counted from x = 0) with the
-    indicator and thresholds of ``[adapt]`` (``runs.transient.adapt_marks``, as the column).
+    indicator and thresholds of ``[adapt]`` (:func:`march_marks`: as the column, with 10x lower
+    default thresholds where S depends on psi).
     The step is that of the finest element the tree may hold (``dg/adaptive_march.py``); the
     state and its mesh are kept at every station.
     """
     march = adaptive_psi_discretisation(case, semi, refine, levels)
     phi_in = inflow_profile(case)
     z_of_psi = semi.velocity.z_of_psi
-    marks = adapt_marks(case)
+    marks = march_marks(case, semi)
     limit = make_limiter(case, march)  # thresholds per element, read from the current mesh
     scheme = case.solver.integrator
     fraction = (
@@ -465,6 +496,7 @@ def run_steady(
     }
     if adaptive:
         summary |= adaptive_summary(m)
+        summary["adapt_thresholds"] = list(march_thresholds(case, semi))
     field = march_field(semi, m, case.mesh.length) if adaptive else None
     if field is not None:
         summary["output_elements"] = field.elements
