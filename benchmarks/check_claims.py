@@ -652,6 +652,7 @@ STEADY_DOC = "docs/steady.md"
 NUMERICS = "docs/numerics.md"
 INTEG = "integrators.json"
 AM = "adaptive_march.json"
+SAO = "steady_adaptive_output.json"
 
 
 def _integ(problem: str, p: int, integrator: str, dt: str = "global") -> str:
@@ -1115,6 +1116,28 @@ CLAIMS: list[Claim] = [
         "One adaptation costs {} us on {} elements",
         V("adaptive_column.json", lambda d: 1e6 * d["adaptation_seconds"], "{:.0f}"),
         V("adaptive_column.json", "adaptation_elements", "{}"),
+    ),
+    # the written field of the adapted steady mode (benchmarks/steady_adaptive_output.py)
+    C(
+        STEADY_DOC,
+        "(160 x 60, `levels = 0`, the graded march projected onto its Q1 mesh) {} s, L1 {}; "
+        "`cases/fig2a-steady-adaptive.toml` (160 x 15, `levels = 4`, written on {} elements) {} s, "
+        "L1 {}.",
+        V(SAO, "rows[0].cpu_s", "{:.2f}"),
+        V(SAO, "rows[0].l1_error", "{:.2e}"),
+        V(SAO, "rows[1].written_elements", "{}"),
+        V(SAO, "rows[1].cpu_s", "{:.2f}"),
+        V(SAO, "rows[1].l1_error", "{:.2e}"),
+    ),
+    C(
+        README,
+        "mesh of {} elements, L1 error {} against the exact steady state in {} s of CPU, against "
+        "L1 {} in {} s for `cases/fig2a-steady.toml`",
+        V(SAO, "rows[1].written_elements", "{}"),
+        V(SAO, "rows[1].l1_error", "{:.2e}"),
+        V(SAO, "rows[1].cpu_s", "{:.2f}"),
+        V(SAO, "rows[0].l1_error", "{:.2e}"),
+        V(SAO, "rows[0].cpu_s", "{:.2f}"),
     ),
     # docs/steady.md section 6: the adapted psi march (benchmarks/adaptive_march.py)
     C(

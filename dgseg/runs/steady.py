@@ -29,9 +29,14 @@ steady output keeps a consistent balance; ``steady_rate`` is None (no time step)
 With ``[mesh] levels > 0`` the march runs on an adapted psi mesh (:func:`march_x_adaptive`,
 ``dg/adaptive_march.py``, ``docs/steady.md`` section 6): a binary tree over ``nz`` equal psi
 elements, refined where the ``[adapt]`` indicator sees the shocks (points in psi) and coarsened
-behind them as x advances.  Each station is projected from its own mesh; the raw step adds every
-station's state and tree (:func:`adaptive_raw`) and the JSON the psi element counts
-(:func:`adaptive_summary`).  ``levels = 0`` takes the fixed psi meshes above, unchanged.
+behind them as x advances.  The written field is then the march on its own x-z mesh
+(:func:`march_field`, ``dg/march_mesh.py``: one column per station, the leaves of its tree mapped
+to z, the level as a cell field), and :meth:`SteadyResult.phi_at_points` answers from it; the
+projection onto the ``nx x nz`` mesh (each station evaluated on its own psi mesh) stays in
+``Result.U`` and ``raw/000000/coefficients``.  The raw step adds every station's state and tree
+(:func:`adaptive_raw`) and the JSON the psi element counts (:func:`adaptive_summary`).  With a
+psi-dependent S the default ``[adapt]`` thresholds are 10x lower (:func:`march_thresholds`).
+``levels = 0`` takes the fixed psi meshes above, unchanged.
 """
 
 from __future__ import annotations
