@@ -11,6 +11,7 @@ from dgseg.cli import main
 from dgseg.dg.fields import evaluate
 from dgseg.exact import HomogeneousInflow
 from dgseg.figures import plot_case, sampling_grid
+from dgseg.io.series_mesh import read_series_steps, sample_2d
 from dgseg.physics import LinearShear, SegregationFlux
 
 CASES = Path(__file__).parents[1] / "cases"
@@ -54,8 +55,12 @@ def test_figure2_panels_plot_the_solver_data(name, tmp_path):
         assert len(drawn) == 1
     else:  # the snapshot nearest t = 1 and the last step
         assert len(drawn) == 2 and drawn[0]["time"] == 1.0 and not drawn[0]["shocks"]
-    x, z = sampling_grid(res.semi, 4)
-    X, Z = np.meshgrid(x, z)
-    assert np.array_equal(drawn[-1]["phi"], evaluate(res.semi, res.U, X, Z))
+    if case.mesh.get("levels", 0) > 0:  # drawn from the adapted mesh the output holds
+        step = read_series_steps(res.paths["h5"])[-1]
+        assert np.array_equal(drawn[-1]["phi"], sample_2d(step, drawn[-1]["x"], drawn[-1]["z"]))
+    else:
+        x, z = sampling_grid(res.semi, 4)
+        X, Z = np.meshgrid(x, z)
+        assert np.array_equal(drawn[-1]["phi"], evaluate(res.semi, res.U, X, Z))
     assert png_size(Path(drawn[-1]["path"])) == (1000, 300)
     assert drawn[-1]["shocks"]
