@@ -171,7 +171,8 @@ def test_run_writes_the_adapted_march(tmp_path):
     per = s["psi_elements_per_station"]
     assert len(per) == s["stations"] and per[0] >= 10 and s["psi_elements_max"] >= max(per)
     assert s["psi_dofs_max"] == 2 * s["psi_elements_max"] and s["psi_level_max"] == 3
-    assert s["elements_final"] == 100  # the 2-D output mesh, as for levels = 0
+    assert s["elements_final"] == 100  # the 2-D projection, as for levels = 0
+    assert s["output_elements"] == sum(per)  # the written mesh: every station's tree
     assert s["psi_elements"] == per[-1]
     with h5py.File(res.paths["h5"], "r") as f:
         raw = f["raw/000000"]
@@ -186,7 +187,7 @@ def test_run_writes_the_adapted_march(tmp_path):
         )
         assert np.allclose(np.append(tree.corner()[:, 0], 1.0), raw["psi_faces"][()])
         assert U.shape == (off[-1], 2)
-    # phi_at_points reads the 2-D projection, as for levels = 0
+    # phi_at_points answers from the march (tests/test_march_output.py checks the values)
     assert np.all(np.isfinite(res.phi_at_points(np.array([0.5]), np.array([0.5]))))
 
 
@@ -229,3 +230,46 @@ def test_benchmark_quick_mode(tmp_path):
     assert last["adaptive"]["elements_max"] < last["uniform"]["elements"]
     assert all(r["adaptive"]["flux_balance"] < 1e-12 for r in data["rows"])
     assert len(data["bagnold"]["rows"]) == 2 and data["provenance"]["command"]
+
+
+def _bagnold(**changes):
+    base = dict(
+        flow__velocity="bagnold",
+        flow__shear_rate="bagnold",
+        flow__M=0.1,
+        flow__S=None,
+        flow__alpha=None,
+        mesh__length=4.0,
+        mesh__nx=20,
+        mesh__nz=15,
+        time__mode="steady",
+        adapt__every=2,
+    )
+    return section_case(**(base | changes))
+
+
+def test_bagnold_march_defaults_to_lower_thresholds():
+    """With a psi-dependent S and no threshold given, the march's thresholds are the [adapt]
+    defaults / 10 (``steady.march_thresholds``); a given one is kept; constant S is unchanged.
+    The lower thresholds keep the adapted march closer to the uniform psi mesh of the same
+    finest h than the column's thresholds do (L = 3; docs/steady.md section 6)."""
+    from dgseg.runs.steady import march_thresholds, march_x, station_values
+
+    case = _bagnold()
+    semi = build_semidiscretisation(case)
+    assert march_thresholds(case, semi) == pytest.approx((0.002, 0.0005), rel=1e-12)
+    given = case.replace({"adapt.refine": 0.02, "adapt.coarsen": 0.005})
+    assert march_thresholds(given, semi) == (0.02, 0.005)
+    flat = section_case(time__mode="steady", mesh__levels=2)
+    assert march_thresholds(flat, build_semidiscretisation(flat)) == (0.02, 0.005)
+    _, _, xs = x_quadrature(semi, 3)
+    uni = march_x(case, semi, xs, psi_mesh="uniform", refine=8)
+    psi = (np.arange(2000) + 0.5) / 2000
+    ref = station_values(uni, psi)
+
+    def diff(c) -> float:
+        m = march_x_adaptive(c, semi, xs, levels=3)
+        return float(np.abs(station_values(m, psi) - ref).mean())
+
+    d_low, d_col = diff(case), diff(given)
+    assert d_low < 0.7 * d_col, (d_low, d_col)

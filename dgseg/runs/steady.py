@@ -29,9 +29,14 @@ steady output keeps a consistent balance; ``steady_rate`` is None (no time step)
 With ``[mesh] levels > 0`` the march runs on an adapted psi mesh (:func:`march_x_adaptive`,
 ``dg/adaptive_march.py``, ``docs/steady.md`` section 6): a binary tree over ``nz`` equal psi
 elements, refined where the ``[adapt]`` indicator sees the shocks (points in psi) and coarsened
-behind them as x advances.  Each station is projected from its own mesh; the raw step adds every
-station's state and tree (:func:`adaptive_raw`) and the JSON the psi element counts
-(:func:`adaptive_summary`).  ``levels = 0`` takes the fixed psi meshes above, unchanged.
+behind them as x advances.  The written field is then the march on its own x-z mesh
+(:func:`march_field`, ``dg/march_mesh.py``: one column per station, the leaves of its tree mapped
+to z, the level as a cell field), and :meth:`SteadyResult.phi_at_points` answers from it; the
+projection onto the ``nx x nz`` mesh (each station evaluated on its own psi mesh) stays in
+``Result.U`` and ``raw/000000/coefficients``.  The raw step adds every station's state and tree
+(:func:`adaptive_raw`) and the JSON the psi element counts (:func:`adaptive_summary`).  With a
+psi-dependent S the default ``[adapt]`` thresholds are 10x lower (:func:`march_thresholds`).
+``levels = 0`` takes the fixed psi meshes above, unchanged.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ import numpy as np
 
 from ..case import Case
 from ..dg.adapt import Tree
+from ..dg.adaptive_column import INDICATORS, marks_from_indicator
 from ..dg.adaptive_march import (
     AdaptivePsiMarch1D,
     PsiStations,
@@ -57,6 +63,7 @@ from ..dg.adaptive_march import (
 from ..dg.callbacks import AdaptCallback, ProgressCallback, StationsCallback, admissibility_check
 from ..dg.fields import eval_basis_1d, eval_basis_2d, mass, output_mesh, phi_range
 from ..dg.limiters import bounds_limiter
+from ..dg.march_mesh import MarchField
 from ..dg.marching import PsiMarch1D, graded_faces, mapped_faces, uniform_faces
 from ..dg.semidiscretisation import Section2D
 from ..dg.tables import cfl_coefficient, gauss, tables_1d
@@ -72,12 +79,15 @@ from .compose import (
     make_limiter,
     with_subcell,
 )
-from .transient import adapt_marks
 
 Array = np.ndarray
 
 PSI_MESHES = ("graded", "mapped", "uniform")
 GRADED_FLOOR = 8  # graded mesh: no element shorter than 1 / (GRADED_FLOOR * n) in psi
+# adapted march with a psi-dependent S (the Bagnold shear rate): the [adapt] thresholds'
+# defaults times this, unless the case sets adapt.refine or adapt.coarsen (docs/steady.md
+# section 6: at the column's thresholds the error stops following the uniform mesh's from L = 4)
+VARYING_S_THRESHOLD_SCALE = 0.1
 
 
 @dataclass
@@ -219,6 +229,32 @@ def adaptive_psi_discretisation(
     return AdaptivePsiMarch1D(tables, n, L, semi.flux, S_of_psi=lambda psi: S_of_z(z_of_psi(psi)))
 
 
+def march_thresholds(case: Case, semi: Section2D) -> tuple[float, float]:
+    """``(refine, coarsen)`` of the adapted march: those of ``[adapt]``, except that with a
+    psi-dependent S (Bagnold) and neither key given in the case, the defaults times
+    :data:`VARYING_S_THRESHOLD_SCALE`.
+
+    Why: there most of the field is smooth (only the lower shock is a jump, ``docs/steady.md``
+    section 4) and its mean jumps stay below the column's threshold 0.02, so the jump indicator
+    leaves it coarse; measured on figure 2(e) (``benchmarks/adaptive_march.py``, 15 psi elements,
+    L = 5): L1 3.44e-3 at the column's thresholds, 1.70e-3 at 10x lower ones, against 1.61e-3 on
+    the uniform psi mesh of the same finest h (480 elements; the adapted one holds 111 at most).
+    A given threshold is the user's choice and is kept."""
+    a = case.adapt
+    given = case.data.get("_input", {}).get("adapt", {}) or {}
+    if semi.S_of_z is None or "refine" in given or "coarsen" in given:
+        return float(a.refine), float(a.coarsen)
+    return a.refine * VARYING_S_THRESHOLD_SCALE, a.coarsen * VARYING_S_THRESHOLD_SCALE
+
+
+def march_marks(case: Case, semi: Section2D):
+    """``(march, U) -> marks`` of the adapted march: the ``[adapt]`` indicator against
+    :func:`march_thresholds` (``dg.adaptive_column.marks_from_indicator``, as the column)."""
+    indicator = INDICATORS[case.adapt.indicator]
+    refine, coarsen = march_thresholds(case, semi)
+    return lambda semi_, U: marks_from_indicator(indicator(semi_, U), refine, coarsen)
+
+
 def march_x_adaptive(
     case: Case,
     semi: Section2D,
@@ -233,14 +269,15 @@ def march_x_adaptive(
     The inflow profile is projected on a mesh refined for it and for the shocks the first
     x-steps make (``adaptive_march.initial_march_mesh``: up to ``levels`` rounds), then the march
     adapts every ``adapt.every`` x-steps (``AdaptCallback``, steps counted from x = 0) with the
-    indicator and thresholds of ``[adapt]`` (``runs.transient.adapt_marks``, as the column).
+    indicator and thresholds of ``[adapt]`` (:func:`march_marks`: as the column, with 10x lower
+    default thresholds where S depends on psi).
     The step is that of the finest element the tree may hold (``dg/adaptive_march.py``); the
     state and its mesh are kept at every station.
     """
     march = adaptive_psi_discretisation(case, semi, refine, levels)
     phi_in = inflow_profile(case)
     z_of_psi = semi.velocity.z_of_psi
-    marks = adapt_marks(case)
+    marks = march_marks(case, semi)
     limit = make_limiter(case, march)  # thresholds per element, read from the current mesh
     scheme = case.solver.integrator
     fraction = (
@@ -368,6 +405,29 @@ def adaptive_raw(m: March) -> dict[str, Array]:
     }
 
 
+def march_field(semi: Section2D, m: March, length: float) -> MarchField:
+    """phi(x, z) of an adapted march at its own resolution (``dg/march_mesh.py``): station k's
+    tree and state over the x between the midpoints to its neighbours."""
+    vel = semi.velocity
+    return MarchField(m.x, m.trees, m.states, m.march.tables.p, length, vel.psi, vel.z_of_psi)
+
+
+@dataclass
+class SteadyResult(Result):
+    """The :class:`Result` of an adapted steady run: ``U``/``semi`` hold the projection onto the
+    case's ``nx x nz`` mesh (for the 2-D residual and a transient restart), while
+    :meth:`phi_at_points` answers from the adapted march itself (``field``), as the written
+    output does."""
+
+    field: MarchField | None = None
+
+    def phi_at_points(self, x: Array | None, z: Array) -> Array:
+        """phi of the adapted march at (x, z) (:meth:`MarchField.phi`)."""
+        if self.field is None:
+            return super().phi_at_points(x, z)
+        return self.field.phi(x, z)
+
+
 def residual_2d(semi: Section2D, U: Array) -> float:
     """Domain mean of |d(cell mean)/dt| of the 2-D scheme at U (0 for its own steady state)."""
     L, _ = semi.rhs(U)
@@ -441,6 +501,10 @@ def run_steady(
     }
     if adaptive:
         summary |= adaptive_summary(m)
+        summary["adapt_thresholds"] = list(march_thresholds(case, semi))
+    field = march_field(semi, m, case.mesh.length) if adaptive else None
+    if field is not None:
+        summary["output_elements"] = field.elements
     if write:
         omesh = output_mesh(semi, case.output.subcells)
         writer = XdmfSeriesWriter(
@@ -448,7 +512,13 @@ def run_steady(
         )
         raw = {"coefficients": U, "psi_faces": m.march.faces, "march_x": m.x}
         raw |= adaptive_raw(m) if adaptive else {"march_coefficients": m.states}
-        writer.write_step(0.0, {"phi": omesh.values(U)}, raw)
+        if field is None:
+            writer.write_step(0.0, {"phi": omesh.values(U)}, raw)
+        else:  # the adapted march's own mesh, with the level of every cell
+            pts, cells, phi, level = field.output_mesh(case.output.subcells)
+            writer.write_step(
+                0.0, {"phi": phi}, raw, mesh=(pts, cells), cell_fields={"level": level}
+            )
     summary["wall_time"] = time.perf_counter() - start
     if write:
         write_summary(paths["json"], summary)
@@ -458,4 +528,6 @@ def run_steady(
             f"wall {summary['wall_time']:.2f} s",
             file=sys.stderr,
         )
+    if field is not None:
+        return SteadyResult(summary, paths, U=U, semi=semi, case=case, field=field)
     return Result(summary, paths, U=U, semi=semi, case=case)
