@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import __version__, interrupt
 from ..case import Case
+from ..dg import column_stepper
 from ..dg.adapt import Tree
 from ..dg.adaptive_column import INDICATORS, AdaptiveColumn1D, marks_from_indicator
 from ..dg.callbacks import (
@@ -161,7 +162,8 @@ def run_transient(
         }
         write_summary(paths["json"], summary)
 
-    callbacks.append(BalanceCallback(semi, mass0, inflow_before))
+    balance = BalanceCallback(semi, mass0, inflow_before)
+    callbacks.append(balance)
     adapt_cb = None
     if adaptive:  # steady test, then adaptation, then the save of the adapted step
         callbacks.append(steady_cb)
@@ -190,6 +192,14 @@ def run_transient(
                 U0, t0, case.time.end, dt, explicit_rhs(semi, op), op,
                 make_limiter(case, semi), case.solver.integrator, callbacks, admissible,
                 bounds=case.solver.limiter != "none",
+            )  # fmt: skip
+        elif (stepper := column_stepper.stepper_for(semi, case.solver, step_size)) is not None:
+            # the column's loop compiled, callbacks between chunks: the same steps and bits
+            final = column_stepper.integrate(
+                stepper, U0, t0, case.time.end, dt, callbacks, admissible,
+                steady_tol=case.time.steady_tol, mass0=mass0, inflow_before=inflow_before,
+                balance_tol=balance.tol, adapt_every=case.adapt.every if adaptive else 0,
+                adapt_dt=dt,
             )  # fmt: skip
         else:
             final = integrate(
