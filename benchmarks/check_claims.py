@@ -522,6 +522,59 @@ def subcell_table(d: dict) -> list[str]:
     return out
 
 
+def _cs_cell(d: dict, curve: str, target: str) -> str:
+    """One cell of the column-speed table: first run at or below the target, its L1 and CPU
+    time, in brackets the CPU time interpolated at the crossing (and the adaptive elements)."""
+    c = d["crossings"][curve].get(target)
+    if c is None:
+        return "not reached"
+    run = next(
+        r
+        for r in d["curves"][curve]
+        if (f"L={r['levels']}" if "levels" in r else f"nz={r['nz']}") == _cs_mesh(c, d, curve)
+    )
+    extra = f"; {run['elements_max']} elements" if "elements_max" in run else ""
+    mesh = f"L={run['levels']}" if "levels" in run else f"nz={run['nz']}"
+    return f"{mesh}: {c['error']:.1e}, {c['cpu']:.3g} s (~{c['cpu_interpolated']:.3g} s{extra})"
+
+
+def _cs_mesh(c: dict, d: dict, curve: str) -> str:
+    """The mesh label of a crossing: ``nz=N`` (uniform, peer) or ``L=l`` (adaptive, whose
+    crossing names its coarse mesh ``nz=50``: the first run of the curve at that error)."""
+    if not curve.startswith("adaptive"):
+        return c["mesh"]
+    run = next(r for r in d["curves"][curve] if r["error"] == c["error"])
+    return f"L={run['levels']}"
+
+
+def column_speed_table(d: dict) -> list[str]:
+    """docs/performance.md, "Column speed": time to L1 <= 1e-3 .. 1e-5 per curve."""
+    out = []
+    for curve in d["curves"]:
+        cells = " | ".join(_cs_cell(d, curve, t) for t in ("1e-03", "1e-04", "1e-05"))
+        out.append(f"| {curve} | {cells} |")
+    return out
+
+
+def column_loop_table(d: dict) -> list[str]:
+    """docs/performance.md, "Column speed": compiled loop against the Python loop, p = 1."""
+    return [
+        f"| {s['nz']} | {s['python_cpu']:.3f} | {s['compiled_cpu']:.3f} | {s['ratio']:.1f}x |"
+        for s in d["compiled_speedup_uniform_p1"]
+    ]
+
+
+def column_adaptive_table(d: dict) -> list[str]:
+    """docs/performance.md, "Column speed": the adaptive runs of one curve, per level."""
+    out = []
+    for r in d["curves"]["adaptive p=1 r=0.01"]:
+        out.append(
+            f"| {r['levels']} | {r['error']:.2e} | {r['cpu']:.3g} | {r['steps']} "
+            f"| {r['elements_final']} ({r['elements_max']}) | {r['lts_ideal_gain']:.1f} |"
+        )
+    return out
+
+
 # (document, results files, row builder): every row the builder makes must be in the document
 TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("README.md", ("stability.json",), stability_table),
@@ -534,6 +587,9 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/performance.md", ("work_precision.json",), crossover_table),
     ("docs/steady.md", ("fig2_routes.json",), routes_table),
     ("docs/numerics.md", ("adaptive_column.json",), adaptive_column_table),
+    ("docs/performance.md", ("column_speed.json",), column_speed_table),
+    ("docs/performance.md", ("column_speed.json",), column_loop_table),
+    ("docs/performance.md", ("column_speed.json",), column_adaptive_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),

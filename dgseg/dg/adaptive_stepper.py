@@ -410,9 +410,10 @@ def _compiled(semi):
             _tvb=kernels.tvb_1d_kernel.serial,
             _venkat=kernels.venkat_1d_kernel.serial,
         )
+        jit = numba.njit(cache=True, error_model="numpy")
         for name in ("_marks", "_split", "_adapt_tree", "_transfer"):
-            g[name] = numba.njit(cache=True)(kernels._copy(globals()[name], g, tag))
-        _COMPILED[tag] = numba.njit(cache=True)(kernels._copy(_run, g, tag))
+            g[name] = jit(kernels._copy(globals()[name], g, tag))
+        _COMPILED[tag] = jit(kernels._copy(_run, g, tag))
     return _COMPILED[tag]
 
 

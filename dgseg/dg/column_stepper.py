@@ -207,7 +207,7 @@ def _compiled(semi):
             _venkat=kernels.venkat_1d_kernel.serial,
         )
         f = kernels._copy(_chunk, g, tag)
-        _COMPILED[tag] = numba.njit(cache=True)(f)
+        _COMPILED[tag] = numba.njit(cache=True, error_model="numpy")(f)
     return _COMPILED[tag]
 
 
