@@ -547,6 +547,15 @@ def _cs_mesh(c: dict, d: dict, curve: str) -> str:
     return f"L={run['levels']}"
 
 
+CSPEED = "column_speed.json"
+AD1 = "adaptive p=1 r=0.01"  # the adaptive curve docs/performance.md quotes
+
+
+def _cs_run(d: dict, curve: str, levels: int) -> dict:
+    """The run of an adaptive curve of column_speed.json at ``levels``."""
+    return next(r for r in d["curves"][curve] if r["levels"] == levels)
+
+
 def column_speed_table(d: dict) -> list[str]:
     """docs/performance.md, "Column speed": time to L1 <= 1e-3 .. 1e-5 per curve."""
     out = []
@@ -1096,6 +1105,59 @@ CLAIMS: list[Claim] = [
         V(STAB, "worst.mass_balance", "{:.1e}"),
         V(STAB, "worst.l1_over_bound", "{:.2f}"),
         V(STAB, stability_stopped, "{}"),
+    ),
+    # docs/performance.md, Column speed (benchmarks/column_speed.py)
+    C(
+        PERF,
+        "`python benchmarks/column_speed.py` ({} min wall in this run; load average {} at its end",
+        V(CSPEED, lambda d: d["runs_wall_s"] / 60.0, "{:.1f}"),
+        V(CSPEED, "machine.load_average[0]", "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "an adaptation every `safe_every(p, 3)` steps ({} for p = 1 at cfl 0.9",
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.01", 7)["every"], "{}"),
+    ),
+    C(
+        PERF,
+        "crosses it at about {} s, the peer at about {} s: dgseg is **{}x faster than the peer**",
+        V(CSPEED, lambda d: d["crossings"][AD1]["1e-04"]["cpu_interpolated"], "{:.2f}"),
+        V(CSPEED, "crossings.peer.1e-04.cpu_interpolated", "{:.2f}"),
+        V(CSPEED, lambda d: d["peer_over_curve"][AD1]["1e-04"], "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "(p = 1, compiled loop) needs about {} s, {}x the peer's time",
+        V(CSPEED, "crossings.uniform p=1.1e-04.cpu_interpolated", "{:.2f}"),
+        V(CSPEED, lambda d: 1.0 / d["peer_over_curve"]["uniform p=1"]["1e-04"], "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "0.005, L = 8, h_min = 1/12800) gives {} in {} s",
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.005", 8)["error"], e1),
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.005", 8)["cpu"], "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "At L = 7 a step costs {} us for {}-{} elements, all of it element work; the same steps "
+        "with each level at its own step would cost at most {} times less",
+        V(
+            CSPEED,
+            lambda d: (
+                1e6
+                * _cs_run(d, "adaptive p=1 r=0.01", 7)["cpu"]
+                / _cs_run(d, "adaptive p=1 r=0.01", 7)["steps"]
+            ),
+            "{:.0f}",
+        ),
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.01", 7)["elements_final"], "{}"),
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.01", 7)["elements_max"], "{}"),
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.01", 7)["lts_ideal_gain"], "{:.1f}"),
+    ),  # fmt: skip
+    C(
+        PERF,
+        "the adaptive column is {} times faster than the peer (target 3)",
+        V(CSPEED, lambda d: d["peer_over_curve"][AD1]["1e-04"], "{:.1f}"),
     ),
     # docs/numerics.md, Adaptive meshes
     C(
