@@ -188,3 +188,80 @@ def test_compiled_adaptation_mass_and_bounds(p, buffer):
         assert vals.min() >= -1e-12 and vals.max() <= 1.0 + 1e-12
     assert semi.tree.level.max() == 5  # the shocks keep the finest level
     assert semi.n < 20 * 2**5 // 2  # and the flat parts stay coarse
+
+
+# ------------------------------------------------------------------------------ lts_column
+
+
+def _graded_adaptive(p: int, levels: int, refine: float):
+    case = column_case(
+        initial__kind="normally-graded", initial__phi=0.5, mesh__nz=20, mesh__levels=levels,
+        solver__order=p, solver__limiter="bounds", time__end=0.5, output__every=0.5,
+        adapt__refine=refine, adapt__coarsen=refine / 4,
+    )  # fmt: skip
+    semi = build_semidiscretisation(case)
+    U0 = initial_adapted(semi, initial_profile(case), adapt_marks(case))
+    dt = 0.9 * step_factor("ssprk3", p) * semi.stable_dt()
+    return semi, U0, dt
+
+
+@pytest.mark.parametrize("p", [1, 2])
+def test_lts_without_subcycling_is_the_adaptive_stepper(p):
+    """K = 0 (one group) is the plain step with an adaptation after every step: the compiled
+    adaptive loop with ``every = 1`` gives the same meshes and coefficients to round-off."""
+    from dgseg.dg import lts_column
+
+    semi, U0, dt = _graded_adaptive(p, 4, 0.01)
+    a = lts_column.run_lts(semi, U0, 0.0, 0.5, dt, K=0, refine=0.01, coarsen=0.0025)
+    tree_a = semi.tree
+    semi2, U02, _ = _graded_adaptive(p, 4, 0.01)
+    dt2 = 0.5 / a.steps
+    b = adaptive_stepper.run_adaptive(
+        semi2, U02, 0.0, 0.5, dt2, limiter="bounds", refine=0.01, coarsen=0.0025, every=1,
+        buffer=3,
+    )  # fmt: skip
+    assert b.steps == a.steps
+    assert tree_a.same_as(semi2.tree)
+    np.testing.assert_allclose(a.U, b.U, rtol=0, atol=1e-11)
+
+
+@pytest.mark.parametrize("p", [1, 2, 3])
+@pytest.mark.parametrize("K", [2, 4])
+def test_lts_mass_bounds_and_accuracy(p, K):
+    """Subcycled levels with refluxing: mass to 1e-12, check-point values in [0, 1], the
+    finest level kept at the shocks, and the error within 50% of the global step's (the coarse
+    traces are interpolated linearly in time across a level interface)."""
+    from dgseg.dg import lts_column
+
+    buffer = 2**K  # one smallest element per step at most (cfl coefficient <= 1/3 for p >= 1)
+    semi, U0, dt = _graded_adaptive(p, 5, 0.01)
+    m0 = mass(semi, U0)
+    out = lts_column.run_lts(
+        semi, U0, 0.0, 0.5, dt, K=K, refine=0.01, coarsen=0.0025, buffer=buffer
+    )
+    assert out.stop_reason == ""
+    assert abs(mass(semi, out.U) - m0) <= 1e-12 * m0
+    vals = out.U @ semi.tables.Vc.T
+    assert vals.min() >= -1e-12 and vals.max() <= 1.0 + 1e-12
+    assert semi.tree.level.max() == 5
+    res = dgseg.Result({}, U=out.U, semi=semi)
+    exact = dgseg.exact.column_solution
+    flux = dgseg.physics.SegregationFlux(2.0)
+    z = np.linspace(0.0, 1.0, 4001)[1:-1]
+    err = np.abs(res.phi_at_points(None, z) - exact(0.5, z, 1.0, flux, 0.5, "normally-graded"))
+    semi2, U02, _ = _graded_adaptive(p, 5, 0.01)
+    g = adaptive_stepper.run_adaptive(
+        semi2, U02, 0.0, 0.5, 0.5 / (out.steps * 2**K), limiter="bounds", refine=0.01,
+        coarsen=0.0025, every=2**K, buffer=buffer,
+    )  # fmt: skip
+    res2 = dgseg.Result({}, U=g.U, semi=semi2)
+    err2 = np.abs(res2.phi_at_points(None, z) - exact(0.5, z, 1.0, flux, 0.5, "normally-graded"))
+    assert err.mean() <= 1.5 * err2.mean()
+
+
+def test_lts_refuses_a_macro_step_beyond_the_buffer():
+    from dgseg.dg import lts_column
+
+    semi, U0, dt = _graded_adaptive(1, 3, 0.01)
+    with pytest.raises(ValueError, match="buffer"):
+        lts_column.run_lts(semi, U0, 0.0, 0.5, dt, K=4, buffer=3)
