@@ -15,6 +15,10 @@ projection, loop; ``time.process_time``, one thread), medians of 3 runs under 1 
   too (``dgseg/dg/adaptive_stepper.run_adaptive``): ``jump`` indicator, refine above R,
   coarsen below R / 4, a buffer of 3 elements and an adaptation every ``safe_every(p, 3)``
   steps;
+* ``adaptive-lts p=P r=R K=K``: the same with local time stepping
+  (``dgseg/dg/lts_column.run_lts``: the levels subcycled in ``K + 1`` groups, refluxed), a
+  buffer of ``2^K / (3 cfl)`` elements rounded up (6 for K = 4, 11 for K = 5), adaptation after
+  every macro step of ``2^K`` smallest steps;
 * ``adaptive p=1 case-loop``: ``dgseg.run`` with ``[mesh] levels`` (the steps compiled, the
   adaptation in Python every 2 steps with a buffer of 1, ``adapt.refine = 0.02``);
 * ``peer``: Clawpack's PyClaw (``work_precision.run_column_peer``), its piecewise-constant field.
@@ -130,6 +134,42 @@ def adaptive_row(p: int, levels: int, refine: float) -> dict:
     }
 
 
+def lts_row(p: int, levels: int, refine: float, K: int, buffer: int) -> dict:
+    """One adaptive run with local time stepping (``dgseg/dg/lts_column.run_lts``): groups of
+    levels subcycled, ``K = min(K, levels)`` halvings of the macro step."""
+    from dgseg.dg.lts_column import run_lts
+
+    c0, w0 = time.process_time(), time.perf_counter()
+    case = _graded_case(p, levels, refine)
+    semi = build_semidiscretisation(case)
+    semi.levels = levels
+    ind = INDICATORS["jump"]
+    marks = lambda s, U: marks_from_indicator(ind(s, U), refine, refine / 4)  # noqa: E731
+    U0 = initial_adapted(semi, initial_profile(case), marks)
+    dt = CFL * step_factor("ssprk3", p) * semi.stable_dt()
+    k = min(K, levels)
+    out = run_lts(
+        semi, U0, 0.0, case.time.end, dt, K=k, limiter=LIMITER, refine=refine,
+        coarsen=refine / 4, buffer=buffer,
+    )  # fmt: skip
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    return {
+        "cpu": cpu,
+        "wall": wall,
+        "error": l1_adapted(semi, out.U),
+        "levels": levels,
+        "K": k,
+        "buffer": buffer,
+        "nz": NZ0,
+        "h": 1.0 / (NZ0 * 2**levels),
+        "macro_steps": out.steps,
+        "element_stage_evaluations": out.rhs_evaluations,
+        "elements_final": semi.n,
+        "elements_max": out.elements_max,
+        "stop_reason": out.stop_reason,
+    }
+
+
 def case_loop_row(levels: int) -> dict:
     """``dgseg.run`` with ``[mesh] levels`` (adaptation in Python every 2 steps)."""
     case = _graded_case(1, levels, 0.02).replace({"adapt.every": 2})
@@ -178,6 +218,7 @@ def main(argv=None) -> int:
             "python": [50, 100],
             "adaptive": {(1, 0.01): [0, 1, 2], (2, 0.02): [0, 1]},
             "case": [1, 2],
+            "lts": {(1, 0.01, 4, 6): [1, 2, 3]},
             "peer": [50, 100],
         }
     else:
@@ -195,6 +236,10 @@ def main(argv=None) -> int:
                 (2, 0.02): list(range(0, 9)),
             },
             "case": list(range(1, 6)),
+            "lts": {
+                (1, 0.01, 4, 6): list(range(0, 10)),
+                (1, 0.005, 5, 11): list(range(0, 11)),
+            },
             "peer": [50, 100, 200, 400, 800, 1600, 3200, 6400, 12800],
         }
     # warm-up: compile (or load) every kernel and the peer before anything is timed
@@ -204,6 +249,7 @@ def main(argv=None) -> int:
         uniform_row(p, 20, True)
         adaptive_row(p, 2, 0.02)
     case_loop_row(1)
+    lts_row(1, 2, 0.02, 2, 4)
     if with_peer:
         WP.run_column_peer("graded", 20)
     curves: dict[str, list[dict]] = {}
@@ -235,6 +281,13 @@ def main(argv=None) -> int:
         curves[label] = []
         for lv in levels:
             r = _median(lambda lv=lv, p=p, refine=refine: adaptive_row(p, lv, refine))
+            curves[label].append(r)
+            show(label, r)
+    for (p, refine, K, buffer), levels in lad["lts"].items():
+        label = f"adaptive-lts p={p} r={refine:g} K={K}"
+        curves[label] = []
+        for lv in levels:
+            r = _median(lambda lv=lv, a=(p, refine, K, buffer): lts_row(a[0], lv, *a[1:]))
             curves[label].append(r)
             show(label, r)
     label = "adaptive p=1 case-loop"
