@@ -549,6 +549,8 @@ def _cs_mesh(c: dict, d: dict, curve: str) -> str:
 
 CSPEED = "column_speed.json"
 AD1 = "adaptive p=1 r=0.01"  # the adaptive curve docs/performance.md quotes
+LTS1 = "adaptive-lts p=1 r=0.01 K=4"  # and its local-time-stepping twin
+LTS2 = "adaptive-lts p=1 r=0.005 K=5"
 
 
 def _cs_run(d: dict, curve: str, levels: int) -> dict:
@@ -584,6 +586,25 @@ def column_adaptive_table(d: dict) -> list[str]:
     return out
 
 
+def column_lts_table(d: dict) -> list[str]:
+    """docs/performance.md, "Column speed": the runs with local time stepping, per level, and
+    the element-stage evaluations of the global step's run of the same level beside them."""
+    glob = {r["levels"]: r for r in d["curves"][AD1]}
+    out = []
+    for r in d["curves"][LTS1]:
+        g = glob.get(r["levels"])
+        ratio = (
+            f"{3 * g['steps'] * g['elements_final'] / r['element_stage_evaluations']:.1f}"
+            if g
+            else "-"
+        )
+        out.append(
+            f"| {r['levels']} | {r['K']} | {r['error']:.2e} | {r['cpu']:.3g} | {r['macro_steps']} "
+            f"| {r['elements_final']} ({r['elements_max']}) | {ratio} |"
+        )
+    return out
+
+
 # (document, results files, row builder): every row the builder makes must be in the document
 TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("README.md", ("stability.json",), stability_table),
@@ -599,6 +620,7 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/performance.md", ("column_speed.json",), column_speed_table),
     ("docs/performance.md", ("column_speed.json",), column_loop_table),
     ("docs/performance.md", ("column_speed.json",), column_adaptive_table),
+    ("docs/performance.md", ("column_speed.json",), column_lts_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
@@ -1120,23 +1142,41 @@ CLAIMS: list[Claim] = [
     ),
     C(
         PERF,
-        "crosses it at about {} s, the peer at about {} s: dgseg is **{}x faster than the peer**",
-        V(CSPEED, lambda d: d["crossings"][AD1]["1e-04"]["cpu_interpolated"], "{:.2f}"),
+        "K = 4) crosses it at about {} s, the peer at about {} s: dgseg is **{}x faster than the "
+        "peer** (target 3x: met). With the global step the same adaptive runs cross it at about {} "
+        "s ({}x), the best uniform mesh (p = 1, compiled loop) at about {} s, {}x the peer's time",
+        V(CSPEED, lambda d: d["crossings"][LTS1]["1e-04"]["cpu_interpolated"], "{:.2f}"),
         V(CSPEED, "crossings.peer.1e-04.cpu_interpolated", "{:.2f}"),
+        V(CSPEED, lambda d: d["peer_over_curve"][LTS1]["1e-04"], "{:.1f}"),
+        V(CSPEED, lambda d: d["crossings"][AD1]["1e-04"]["cpu_interpolated"], "{:.2f}"),
         V(CSPEED, lambda d: d["peer_over_curve"][AD1]["1e-04"], "{:.1f}"),
-    ),
-    C(
-        PERF,
-        "(p = 1, compiled loop) needs about {} s, {}x the peer's time",
         V(CSPEED, "crossings.uniform p=1.1e-04.cpu_interpolated", "{:.2f}"),
         V(CSPEED, lambda d: 1.0 / d["peer_over_curve"]["uniform p=1"]["1e-04"], "{:.1f}"),
     ),
     C(
         PERF,
-        "0.005, L = 8, h_min = 1/12800) gives {} in {} s",
-        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.005", 8)["error"], e1),
-        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.005", 8)["cpu"], "{:.1f}"),
+        "p = 1, r = 0.005, L = 10, h_min = 1/51200) gives {} in {} s",
+        V(CSPEED, lambda d: _cs_run(d, LTS2, 10)["error"], e1),
+        V(CSPEED, lambda d: _cs_run(d, LTS2, 10)["cpu"], "{:.1f}"),
     ),
+    C(
+        PERF,
+        "At L = 7 local time stepping evaluates {} times fewer element stages and takes {} times "
+        "less CPU time ({} s against {} s)",
+        V(
+            CSPEED,
+            lambda d: (
+                3
+                * _cs_run(d, AD1, 7)["steps"]
+                * _cs_run(d, AD1, 7)["elements_final"]
+                / _cs_run(d, LTS1, 7)["element_stage_evaluations"]
+            ),
+            "{:.1f}",
+        ),
+        V(CSPEED, lambda d: _cs_run(d, AD1, 7)["cpu"] / _cs_run(d, LTS1, 7)["cpu"], "{:.1f}"),
+        V(CSPEED, lambda d: _cs_run(d, LTS1, 7)["cpu"], "{:.3g}"),
+        V(CSPEED, lambda d: _cs_run(d, AD1, 7)["cpu"], "{:.3g}"),
+    ),  # fmt: skip
     C(
         PERF,
         "At L = 7 a step costs {} us for {}-{} elements, all of it element work; the same steps "
@@ -1156,8 +1196,8 @@ CLAIMS: list[Claim] = [
     ),  # fmt: skip
     C(
         PERF,
-        "the adaptive column is {} times faster than the peer (target 3)",
-        V(CSPEED, lambda d: d["peer_over_curve"][AD1]["1e-04"], "{:.1f}"),
+        "L1 <= 1e-4 on the graded column is {} times faster than the peer with local time stepping",
+        V(CSPEED, lambda d: d["peer_over_curve"][LTS1]["1e-04"], "{:.1f}"),
     ),
     # docs/numerics.md, Adaptive meshes
     C(

@@ -10,9 +10,11 @@ result is divided by ``h_j`` row by row.  ``Column1D`` itself is untouched, so `
 runs stay bit for bit what they were.
 
 Time step: set by the smallest element the tree may hold, ``h_min = 1 / (nz 2^L)``, for the
-whole run (``docs/numerics.md``, "Adaptive meshes", says why there is no local time stepping
-yet).  A fixed step also makes the adaptation schedule (every ``every`` steps, counted from
-t = 0) the same in a run and in its restart.
+whole run of a case (``docs/numerics.md``, "Adaptive meshes"; the compiled loops of
+``column_stepper`` take its steps, ``adaptive_stepper`` also its adaptations, and
+``lts_column`` steps every level at its own step, from the Python API).  A fixed step also
+makes the adaptation schedule (every ``every`` steps, counted from t = 0) the same in a run
+and in its restart.
 
 Indicators (any function ``(semi, U) -> one value per element`` will do; the case chooses by
 name from :data:`INDICATORS`):
