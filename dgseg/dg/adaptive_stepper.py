@@ -48,7 +48,7 @@ import numpy as np
 from . import kernels
 from .adapt import Tree, projection_matrix, restriction_matrix
 from .adaptive_column import AdaptiveColumn1D, _legendre_rows
-from .column_stepper import KINDS, _template
+from .column_stepper import KINDS, _template, _warm_python_kernels
 from .limiters import _kernel_tables
 from .tables import cfl_coefficient
 from .timestepping import SHU_OSHER
@@ -466,6 +466,7 @@ def run_adaptive(
     if scheme not in SHU_OSHER:
         raise ValueError(f"integrator must be one of {tuple(SHU_OSHER)}, not {scheme!r}")
     t = semi.tables
+    _warm_python_kernels(semi, KINDS[limiter])
     fn = _compiled(semi)
     st = SHU_OSHER[scheme]
     c0s = np.array([c0 for c0, _ in st])

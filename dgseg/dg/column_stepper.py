@@ -189,6 +189,38 @@ def _chunk(
 
 
 _COMPILED: dict[str, object] = {}
+_WARM: set = set()
+
+
+def _warm_python_kernels(semi, kind: int) -> None:
+    """Call, from Python, every kernel the chunk calls, once per process and flux law, before
+    the chunk is compiled or loaded from numba's cache.
+
+    Measured: when a cached chunk was loaded first in a process, the same kernels called
+    afterwards from Python (a Python-loop run in the same process) differed from a fresh
+    process's by round-off (4.6e-14 on the graded column, 50 elements); with the kernels
+    dispatched from Python first, both loops give the same bits in any order
+    (``tests/test_column_stepper.py``).  The calls run on a scratch state of the mesh.
+    """
+    key = (semi._kernels.tag, type(semi).__name__, kind)
+    if key in _WARM:
+        return
+    _WARM.add(key)
+    t = semi.tables
+    U = np.zeros(semi.shape)
+    U[:, 0] = 0.5  # the constant basis function first (tables.py): an admissible state
+    L, _ = semi.rhs(U)
+    flat = U.reshape(-1)
+    out = np.empty_like(flat)
+    kernels.stage_update.serial(out, flat, flat, L.reshape(-1), 0.5, 0.5, 0.0)
+    kernels.stage_update_flush.serial(out, flat, flat, L.reshape(-1), 0.5, 0.5, 0.0, 1e-300)
+    if t.p > 0:
+        from .limiters import bounds_limiter, tvb_limiter_1d, venkat_limiter_1d
+
+        V = U.copy()
+        tvb_limiter_1d(V, t, semi.h, 0.0)
+        venkat_limiter_1d(V, t, semi.h, 5.0)
+        bounds_limiter(V, t)
 
 
 def _compiled(semi):
@@ -238,6 +270,7 @@ class ColumnStepper:
         self._tab = (k["Vc"], k["mean"], k["one"], k["vcmax"], k["slope"], k["lin"])
         # means outside this range stop the run (callbacks.admissibility_check)
         self.lo_ok, self.hi_ok = (-1.0, 2.0) if limiter == "none" else (-1e-10, 1.0 + 1e-10)
+        _warm_python_kernels(semi, self.kind)
         self._fn = _compiled(semi)
         self.tree = None
         self.refresh()

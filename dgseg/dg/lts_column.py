@@ -39,7 +39,7 @@ from . import adaptive_stepper, kernels
 from .adapt import Tree, projection_matrix, restriction_matrix
 from .adaptive_column import AdaptiveColumn1D
 from .adaptive_stepper import INDICATOR_KINDS, AdaptiveRun, _legendre_rows
-from .column_stepper import _template
+from .column_stepper import _template, _warm_python_kernels
 from .limiters import _kernel_tables
 
 Array = np.ndarray
@@ -362,6 +362,7 @@ def run_lts(
     if limiter not in ("bounds", "none"):
         raise ValueError(f"run_lts: limiter 'bounds' or 'none', not {limiter!r}")
     t = semi.tables
+    _warm_python_kernels(semi, 1)
     fn = _compiled(semi)
     k = _kernel_tables(t)
     vq, bq, thi, tlo, params, lhi, llo, ext, fext = semi._fixed
