@@ -565,6 +565,89 @@ def section_speed_table(d: dict) -> list[str]:
     ]
 
 
+def _cs_cell(d: dict, curve: str, target: str) -> str:
+    """One cell of the column-speed table: first run at or below the target, its L1 and CPU
+    time, in brackets the CPU time interpolated at the crossing (and the adaptive elements)."""
+    c = d["crossings"][curve].get(target)
+    if c is None:
+        return "not reached"
+    run = next(
+        r
+        for r in d["curves"][curve]
+        if (f"L={r['levels']}" if "levels" in r else f"nz={r['nz']}") == _cs_mesh(c, d, curve)
+    )
+    extra = f"; {run['elements_max']} elements" if "elements_max" in run else ""
+    mesh = f"L={run['levels']}" if "levels" in run else f"nz={run['nz']}"
+    return f"{mesh}: {c['error']:.1e}, {c['cpu']:.3g} s (~{c['cpu_interpolated']:.3g} s{extra})"
+
+
+def _cs_mesh(c: dict, d: dict, curve: str) -> str:
+    """The mesh label of a crossing: ``nz=N`` (uniform, peer) or ``L=l`` (adaptive, whose
+    crossing names its coarse mesh ``nz=50``: the first run of the curve at that error)."""
+    if not curve.startswith("adaptive"):
+        return c["mesh"]
+    run = next(r for r in d["curves"][curve] if r["error"] == c["error"])
+    return f"L={run['levels']}"
+
+
+CSPEED = "column_speed.json"
+AD1 = "adaptive p=1 r=0.01"  # the adaptive curve docs/performance.md quotes
+LTS1 = "adaptive-lts p=1 r=0.01 K=4"  # and its local-time-stepping twin
+LTS2 = "adaptive-lts p=1 r=0.005 K=5"
+
+
+def _cs_run(d: dict, curve: str, levels: int) -> dict:
+    """The run of an adaptive curve of column_speed.json at ``levels``."""
+    return next(r for r in d["curves"][curve] if r["levels"] == levels)
+
+
+def column_speed_table(d: dict) -> list[str]:
+    """docs/performance.md, "Column speed": time to L1 <= 1e-3 .. 1e-5 per curve."""
+    out = []
+    for curve in d["curves"]:
+        cells = " | ".join(_cs_cell(d, curve, t) for t in ("1e-03", "1e-04", "1e-05"))
+        out.append(f"| {curve} | {cells} |")
+    return out
+
+
+def column_loop_table(d: dict) -> list[str]:
+    """docs/performance.md, "Column speed": compiled loop against the Python loop, p = 1."""
+    return [
+        f"| {s['nz']} | {s['python_cpu']:.3f} | {s['compiled_cpu']:.3f} | {s['ratio']:.1f}x |"
+        for s in d["compiled_speedup_uniform_p1"]
+    ]
+
+
+def column_adaptive_table(d: dict) -> list[str]:
+    """docs/performance.md, "Column speed": the adaptive runs of one curve, per level."""
+    out = []
+    for r in d["curves"]["adaptive p=1 r=0.01"]:
+        out.append(
+            f"| {r['levels']} | {r['error']:.2e} | {r['cpu']:.3g} | {r['steps']} "
+            f"| {r['elements_final']} ({r['elements_max']}) | {r['lts_ideal_gain']:.1f} |"
+        )
+    return out
+
+
+def column_lts_table(d: dict) -> list[str]:
+    """docs/performance.md, "Column speed": the runs with local time stepping, per level, and
+    the element-stage evaluations of the global step's run of the same level beside them."""
+    glob = {r["levels"]: r for r in d["curves"][AD1]}
+    out = []
+    for r in d["curves"][LTS1]:
+        g = glob.get(r["levels"])
+        ratio = (
+            f"{3 * g['steps'] * g['elements_final'] / r['element_stage_evaluations']:.1f}"
+            if g
+            else "-"
+        )
+        out.append(
+            f"| {r['levels']} | {r['K']} | {r['error']:.2e} | {r['cpu']:.3g} | {r['macro_steps']} "
+            f"| {r['elements_final']} ({r['elements_max']}) | {ratio} |"
+        )
+    return out
+
+
 # (document, results files, row builder): every row the builder makes must be in the document
 def adaptive_march_table(d: dict) -> list[str]:
     """docs/steady.md's table of the adapted psi march against uniform and graded psi meshes."""
@@ -631,6 +714,10 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/steady.md", ("adaptive_march.json",), adaptive_march_bagnold_table),
     ("docs/steady.md", ("adaptive_march.json",), adaptive_march_peer_table),
     ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_table),
+    ("docs/performance.md", ("column_speed.json",), column_speed_table),
+    ("docs/performance.md", ("column_speed.json",), column_loop_table),
+    ("docs/performance.md", ("column_speed.json",), column_adaptive_table),
+    ("docs/performance.md", ("column_speed.json",), column_lts_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
@@ -1155,6 +1242,77 @@ CLAIMS: list[Claim] = [
         V(STAB, "worst.mass_balance", "{:.1e}"),
         V(STAB, "worst.l1_over_bound", "{:.2f}"),
         V(STAB, stability_stopped, "{}"),
+    ),
+    # docs/performance.md, Column speed (benchmarks/column_speed.py)
+    C(
+        PERF,
+        "`python benchmarks/column_speed.py` ({} min wall in this run; load average {} at its end",
+        V(CSPEED, lambda d: d["runs_wall_s"] / 60.0, "{:.1f}"),
+        V(CSPEED, "machine.load_average[0]", "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "an adaptation every `safe_every(p, 3)` steps ({} for p = 1 at cfl 0.9",
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.01", 7)["every"], "{}"),
+    ),
+    C(
+        PERF,
+        "K = 4) crosses it at about {} s, the peer at about {} s: dgseg is **{}x faster than the "
+        "peer** (target 3x: met). With the global step the same adaptive runs cross it at about {} "
+        "s ({}x), the best uniform mesh (p = 1, compiled loop) at about {} s, {}x the peer's time",
+        V(CSPEED, lambda d: d["crossings"][LTS1]["1e-04"]["cpu_interpolated"], "{:.2f}"),
+        V(CSPEED, "crossings.peer.1e-04.cpu_interpolated", "{:.2f}"),
+        V(CSPEED, lambda d: d["peer_over_curve"][LTS1]["1e-04"], "{:.1f}"),
+        V(CSPEED, lambda d: d["crossings"][AD1]["1e-04"]["cpu_interpolated"], "{:.2f}"),
+        V(CSPEED, lambda d: d["peer_over_curve"][AD1]["1e-04"], "{:.1f}"),
+        V(CSPEED, "crossings.uniform p=1.1e-04.cpu_interpolated", "{:.2f}"),
+        V(CSPEED, lambda d: 1.0 / d["peer_over_curve"]["uniform p=1"]["1e-04"], "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "p = 1, r = 0.005, L = 10, h_min = 1/51200) gives {} in {} s",
+        V(CSPEED, lambda d: _cs_run(d, LTS2, 10)["error"], e1),
+        V(CSPEED, lambda d: _cs_run(d, LTS2, 10)["cpu"], "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "At L = 7 local time stepping evaluates {} times fewer element stages and takes {} times "
+        "less CPU time ({} s against {} s)",
+        V(
+            CSPEED,
+            lambda d: (
+                3
+                * _cs_run(d, AD1, 7)["steps"]
+                * _cs_run(d, AD1, 7)["elements_final"]
+                / _cs_run(d, LTS1, 7)["element_stage_evaluations"]
+            ),
+            "{:.1f}",
+        ),
+        V(CSPEED, lambda d: _cs_run(d, AD1, 7)["cpu"] / _cs_run(d, LTS1, 7)["cpu"], "{:.1f}"),
+        V(CSPEED, lambda d: _cs_run(d, LTS1, 7)["cpu"], "{:.3g}"),
+        V(CSPEED, lambda d: _cs_run(d, AD1, 7)["cpu"], "{:.3g}"),
+    ),  # fmt: skip
+    C(
+        PERF,
+        "At L = 7 a step costs {} us for {}-{} elements, all of it element work; the same steps "
+        "with each level at its own step would cost at most {} times less",
+        V(
+            CSPEED,
+            lambda d: (
+                1e6
+                * _cs_run(d, "adaptive p=1 r=0.01", 7)["cpu"]
+                / _cs_run(d, "adaptive p=1 r=0.01", 7)["steps"]
+            ),
+            "{:.0f}",
+        ),
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.01", 7)["elements_final"], "{}"),
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.01", 7)["elements_max"], "{}"),
+        V(CSPEED, lambda d: _cs_run(d, "adaptive p=1 r=0.01", 7)["lts_ideal_gain"], "{:.1f}"),
+    ),  # fmt: skip
+    C(
+        PERF,
+        "L1 <= 1e-4 on the graded column is {} times faster than the peer with local time stepping",
+        V(CSPEED, lambda d: d["peer_over_curve"][LTS1]["1e-04"], "{:.1f}"),
     ),
     # docs/numerics.md, Adaptive meshes
     C(
