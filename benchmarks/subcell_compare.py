@@ -2,6 +2,11 @@
 
     python benchmarks/subcell_compare.py            # the full comparison
     python benchmarks/subcell_compare.py --quick    # coarse meshes only (a smoke run)
+    python benchmarks/subcell_compare.py --only subcell   # re-measure one limiter's rows
+
+``--only LIMITER`` runs that limiter alone and keeps the other limiter's rows from the results
+file already there (marked ``"kept": true``: measured in an earlier run, so their wall times
+are not from the same run as the new rows).
 
 ``solver.limiter = "venkat"`` (the default) against ``"subcell"`` (``dgseg/dg/subcell.py``), same
 mesh, same CFL, same integrator, on the shocked problems of ``docs/numerics.md`` ("Sub-cell shock
@@ -27,6 +32,7 @@ benchmarks/results/subcell_compare{,_quick}.json.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 
 import _common as C  # noqa: I001  (pins BLAS threads before numpy is imported)
@@ -74,8 +80,25 @@ def section(nx: int, nz: int, p: int, limiter: str, mode: str) -> dict:
     return row
 
 
-def warm_up() -> None:
-    for lim in LIMITERS:
+def _kept_rows(args) -> dict[str, list[dict]]:
+    """The rows of the other limiters from the results file there, per problem."""
+    name = "subcell_compare_quick.json" if args.quick else "subcell_compare.json"
+    path = (C.RESULTS if args.outdir is None else C.pathlib.Path(args.outdir)) / name
+    old = json.loads(path.read_text())["problems"]
+    return {
+        k: [dict(r, kept=True) for r in v["runs"] if r["limiter"] != args.only]
+        for k, v in old.items()
+    }
+
+
+def _merge(rows: list[dict], old: list[dict]) -> list[dict]:
+    """New rows and kept rows in the order of LIMITERS (each limiter's rows together)."""
+    both = old + rows
+    return [r for lim in LIMITERS for r in both if r["limiter"] == lim]
+
+
+def warm_up(limiters=LIMITERS) -> None:
+    for lim in limiters:
         for p in ORDERS:
             column("uniform", 2.0, 0.4, 0.05, 8, p, lim)
             section(4, 3, p, lim, "transient")
@@ -86,28 +109,42 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="coarse meshes only")
     ap.add_argument("--outdir", default=None, help="where to write (default benchmarks/results)")
+    ap.add_argument("--only", choices=LIMITERS, default=None, help="re-measure one limiter")
     args = ap.parse_args()
     C.set_threads(1)
-    warm_up()
+    limiters = LIMITERS if args.only is None else (args.only,)
+    kept = _kept_rows(args) if args.only is not None else {}
+    warm_up(limiters)
     n_col = 50 if args.quick else 200
     ladder = [50, 100] if args.quick else [50, 100, 200, 400, 800]
     sec = (20, 10) if args.quick else (80, 40)
     out: dict = {"quick": args.quick, "problems": {}}
     for name, k in (("column_small_k", 0.1), ("column_large_k", 10.0)):
         t = 0.5 * (PHI0 + (1.0 - PHI0) * k)
-        rows = [column("uniform", k, PHI0, t, n_col, p, lim) for lim in LIMITERS for p in ORDERS]
+        rows = [column("uniform", k, PHI0, t, n_col, p, lim) for lim in limiters for p in ORDERS]
+        rows = _merge(rows, kept.get(name, []))
         out["problems"][name] = {"k": k, "phi0": PHI0, "t": t, "runs": rows}
         _print(name, rows)
     rows = [
         column("normally-graded", 2.0, 0.4, 0.5, nz, p, lim)
         for nz in ladder
-        for lim in LIMITERS
+        for lim in limiters
         for p in ORDERS
     ]
+    if kept:  # the ladder: mesh by mesh, each mesh's limiters in order
+        both = kept.get("graded", []) + rows
+        rows = [
+            r
+            for nz in ladder
+            for lim in LIMITERS
+            for r in both
+            if r["nz"] == nz and r["limiter"] == lim
+        ]
     out["problems"]["graded"] = {"k": 2.0, "phi": 0.4, "t": 0.5, "runs": rows}
     _print("graded", rows)
     for mode, name in (("transient", "section"), ("steady", "march")):
-        rows = [section(*sec, p, lim, mode) for lim in LIMITERS for p in ORDERS]
+        rows = [section(*sec, p, lim, mode) for lim in limiters for p in ORDERS]
+        rows = _merge(rows, kept.get(name, []))
         out["problems"][name] = {"alpha": 0.5, "mesh": list(sec), "runs": rows}
         _print(name, rows)
     out.update(C.record())

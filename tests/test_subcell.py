@@ -66,17 +66,20 @@ def test_step_factor_keeps_the_smallest_sub_cell_inside_its_cfl() -> None:
 
 def test_indicator_flags_a_jump_and_leaves_smooth_data_alone() -> None:
     """alpha in [0, alpha_max]; about alpha_max in the element holding a jump (the logistic
-    approaches it), at least half that beside it, 0 where the data are linear or constant."""
+    approaches it), at least half that beside it, 0 where the data are linear or constant and
+    away from 0 and 1; 1 in a linear element that reaches 0 (the bounds part, p >= 2)."""
     case = P.column_case(mesh__nz=20, solver__order=3, solver__limiter="subcell")
     semi = build_semidiscretisation(case)
     blend = semi.subcell
     assert isinstance(blend, SubcellBlend)
-    U = project_initial(semi, lambda z: np.where(z > 0.512, 1.0, 0.3 * z))
+    U = project_initial(semi, lambda z: np.where(z > 0.512, 1.0, 0.05 + 0.3 * z))
     a = blend.alpha(U)
     assert a.min() >= 0.0 and a.max() <= case.solver.subcell_alpha_max
     assert a[10] > 0.99 * case.solver.subcell_alpha_max
     assert a[9] >= 0.5 * a[10] and a[11] >= 0.5 * a[10]
     assert np.all(a[:8] == 0.0) and np.all(a[13:] == 0.0)
+    a = blend.alpha(project_initial(semi, lambda z: np.where(z > 0.512, 1.0, 0.3 * z)))
+    assert a[0] == pytest.approx(1.0) and a[1] == pytest.approx(0.5) and np.all(a[2:8] == 0.0)
 
 
 # ---------------------------------------------------------------------------- shocked columns
@@ -115,8 +118,8 @@ def test_higher_order_is_at_least_as_accurate_as_p1_on_shocked_columns(kind, k, 
 @pytest.mark.parametrize("p", [2, 3])
 def test_smooth_column_keeps_order_p_plus_1(p: int) -> None:
     """The smooth column of ``problems.smooth_run`` with subcell: observed order between the
-    two finest meshes above p + 0.5 (measured 3.35 at p = 2, 4.94 at p = 3, as with the bounds
-    limiter alone), and no element blended on the finest mesh."""
+    two finest meshes above p + 0.5, and on the finest mesh no element blended except in the
+    tails next to the pure layers (means within 1e-2 of 0 or 1, weights up to 0.23)."""
     _, meshes, cfl = P.SMOOTH_SEQUENCES[p]
     errs = []
     for nz in meshes:
@@ -136,7 +139,11 @@ def test_smooth_column_keeps_order_p_plus_1(p: int) -> None:
         errs.append(P.l1_error_column(res, P.smooth_exact))
     orders = P.observed_orders(1.0 / np.array(meshes), errs)
     assert orders[-1] > p + 0.5, (errs, orders)
-    assert np.all(semi.subcell.alpha(st.U) == 0.0)
+    # blended only in the exponential tails next to the pure layers, where the polynomial
+    # reaches for 0 or 1 (the bounds part of the weight): means within 1e-2 of a bound
+    a = semi.subcell.alpha(st.U)
+    m = st.U @ semi.tables.mean
+    assert np.all((a == 0.0) | (np.minimum(m, 1.0 - m) < 1e-2)), (a, m)
 
 
 # ---------------------------------------------------------------------------- sections
@@ -152,6 +159,18 @@ def test_section_reaches_its_steady_state_and_p3_beats_p1() -> None:
     _in_bounds_and_conservative(res3.summary)
     e1 = min(P.section_error(1, "venkat")[1], P.section_error(1, "subcell")[1])
     assert e3 <= e1, (e3, e1)
+
+
+def test_section_80x40_p2_reaches_its_steady_state() -> None:
+    """Figure 2(a) with basal slip on 80 x 40 at p = 2, time stepping from the fill: with the
+    bounds part of the weight the run stops at steady_tol = 1e-8 (without it the residual
+    stalled at 2e-5 to 7e-5 in an element that the bounds limiter clipped), in [0, 1],
+    conservative, and at least as accurate as venkat p = 1 on the same mesh (measured L1
+    1.22e-2 against 1.24e-2)."""
+    res, e = P.section_error(2, "subcell", "transient", 80, 40)
+    assert res.summary["steady"], res.summary["steady_rate"]
+    _in_bounds_and_conservative(res.summary)
+    assert e <= 1.24e-2, e
 
 
 def test_marching_steady_mode_gains_from_subcell() -> None:

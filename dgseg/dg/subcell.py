@@ -71,6 +71,11 @@ Array = np.ndarray
 ALPHA_MIN = 1e-3
 #: Exponent of the logistic in ln E, ``alpha = 1 / (1 + (T / E)**HILL)`` (module docstring).
 HILL = 2.0
+#: The bounds part of the weight starts where an element uses this share of its room to 0 or 1
+#: (``subcell_kernels._bounds_weight``; p >= 2 only, docs/numerics.md says why).
+BOUNDS_R0 = 0.5
+#: Smallest room counted (round-off values in a pure region must not look like a large share).
+BOUNDS_ROOM = 1e-6
 #: Default largest blending weight (``solver.subcell_alpha_max``): pure FV in a shocked element.
 ALPHA_MAX = 1.0
 
@@ -118,6 +123,12 @@ class SubcellBlend:
         else:
             self._prepare_1d(semi, st, inner)
         self.last_alpha: Array | None = None
+        # the bounds part of the weight (``subcell_kernels._bounds_weight``), from p = 2 on
+        self.r0 = BOUNDS_R0 if t.p >= 2 else 1.0
+        self.room = BOUNDS_ROOM
+        self.Vc = c(t.Vc)
+        self.cmean, self.cone = c(t.mean), c(t.one)
+        self.vcmax = c(np.abs(t.Vc).max(axis=0))
 
     def _prepare_1d(self, semi, st: SubcellTables, inner: Array) -> None:
         if isinstance(semi, PsiMarch1D):
@@ -172,6 +183,12 @@ class SubcellBlend:
             self.q,
             ALPHA_MIN,
             self.alpha_max,
+            self.Vc,
+            self.cmean,
+            self.cone,
+            self.vcmax,
+            self.r0,
+            self.room,
             raw.reshape(-1),
         )
         out = np.empty_like(raw)

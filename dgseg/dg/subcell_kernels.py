@@ -33,7 +33,9 @@ def _godunov_z_sel(phiL, phiR, b, params, ext, Fext):
     raise NotImplementedError("template: use subcell_kernels(flux)")
 
 
-def indicator_kernel(U, modal, level, high, T, q, amin, amax, alpha):
+def indicator_kernel(
+    U, modal, level, high, T, q, amin, amax, Vc, mean, one, vcmax, r0, room, alpha
+):
     """Raw blending weight per element of ``U`` (elements, nb) into ``alpha`` (elements,).
 
     The modal energy indicator of Persson & Peraire (2006) with the threshold of Hennemann et
@@ -65,7 +67,46 @@ def indicator_kernel(U, modal, level, high, T, q, amin, amax, alpha):
         E = (tot - low) / tot
         a = 1.0 / (1.0 + (T / max(E, 1e-300)) ** q)
         a = (a - amin) / (1.0 - amin)
+        if r0 < 1.0:
+            a = max(a, _bounds_weight(U, e, Vc, mean, one, vcmax, r0, room))
         alpha[e] = min(max(a, 0.0), amax)
+
+
+def _bounds_weight(U, e, Vc, mean, one, vcmax, r0, room):
+    """The bounds part of the weight: a smooth ramp of how far element e reaches to 0 or 1.
+
+    With the mean m and the values v at the check points ``Vc`` (the bounds limiter's),
+    ``rho = max((m - min v) / (m - 0), (max v - m) / (1 - m))`` is the share of the room to the
+    bound that the polynomial uses (rho = 1: it touches 0 or 1, where the bounds limiter would
+    clip the next DG update).  The weight is ``s((rho - r0) / (1 - r0))`` with the smoothstep
+    ``s(x) = x^2 (3 - 2x)`` on [0, 1]: 0 below ``r0``, 1 at the bound, C^1 in U.  A cheap bound
+    (mean plus the sum of the non-constant coefficients times the largest basis values, as in
+    ``kernels.bounds_kernel``) skips the elements that stay far from the bounds.
+    """
+    nb = U.shape[1]
+    m = 0.0
+    for b in range(nb):
+        m += mean[b] * U[e, b]
+    dev = 0.0
+    for b in range(nb):
+        dev += abs(U[e, b] - m * one[b]) * vcmax[b]
+    room_lo = max(m, room)
+    room_hi = max(1.0 - m, room)
+    if dev <= r0 * room_lo and dev <= r0 * room_hi:
+        return 0.0
+    vmin = m
+    vmax = m
+    for c in range(Vc.shape[0]):
+        v = 0.0
+        for b in range(nb):
+            v += Vc[c, b] * U[e, b]
+        vmin = min(vmin, v)
+        vmax = max(vmax, v)
+    rho = max((m - vmin) / room_lo, (vmax - m) / room_hi)
+    x = (min(rho, 1.0) - r0) / (1.0 - r0)
+    if x <= 0.0:
+        return 0.0
+    return x * x * (3.0 - 2.0 * x)
 
 
 def smooth_1d(raw, alpha):
@@ -256,6 +297,7 @@ def fv_blend_2d(
                 out[j, i, b] = (1.0 - al) * out[j, i, b] + al * t
 
 
+_bounds_weight = numba.njit(inline="always", fastmath=kernels._FM)(_bounds_weight)
 indicator = _Kernel(indicator_kernel)
 smooth_1d_kernel = numba.njit(cache=True)(smooth_1d)
 smooth_2d_kernel = numba.njit(cache=True)(smooth_2d)
