@@ -16,6 +16,7 @@ import pytest
 
 import dgseg
 from dgseg import problems as P
+from dgseg.dg import subcell
 from dgseg.dg.fields import project_initial
 from dgseg.dg.subcell import SubcellBlend, step_factor
 from dgseg.dg.tables import subcell_tables, tables_1d, tables_2d, tables_2d_lobatto_faces
@@ -64,10 +65,13 @@ def test_step_factor_keeps_the_smallest_sub_cell_inside_its_cfl() -> None:
     assert step_factor(3, 0.5) == 1.0
 
 
-def test_indicator_flags_a_jump_and_leaves_smooth_data_alone() -> None:
+@pytest.mark.parametrize("bounds", [False, True])
+def test_indicator_flags_a_jump_and_leaves_smooth_data_alone(bounds: bool, monkeypatch) -> None:
     """alpha in [0, alpha_max]; about alpha_max in the element holding a jump (the logistic
-    approaches it), at least half that beside it, 0 where the data are linear or constant and
-    away from 0 and 1; 1 in a linear element that reaches 0 (the bounds part, p >= 2)."""
+    approaches it), at least half that beside it, 0 where the data are linear or constant
+    (away from 0 and 1 for the bounds part); with the bounds part (``subcell.BOUNDS``, off by
+    default) 1 in a linear element that reaches 0 and half that beside it."""
+    monkeypatch.setattr(subcell, "BOUNDS", bounds)
     case = P.column_case(mesh__nz=20, solver__order=3, solver__limiter="subcell")
     semi = build_semidiscretisation(case)
     blend = semi.subcell
@@ -79,7 +83,11 @@ def test_indicator_flags_a_jump_and_leaves_smooth_data_alone() -> None:
     assert a[9] >= 0.5 * a[10] and a[11] >= 0.5 * a[10]
     assert np.all(a[:8] == 0.0) and np.all(a[13:] == 0.0)
     a = blend.alpha(project_initial(semi, lambda z: np.where(z > 0.512, 1.0, 0.3 * z)))
-    assert a[0] == pytest.approx(1.0) and a[1] == pytest.approx(0.5) and np.all(a[2:8] == 0.0)
+    if bounds:
+        assert a[0] == pytest.approx(1.0) and a[1] == pytest.approx(0.5)
+        assert np.all(a[2:8] == 0.0)
+    else:
+        assert np.all(a[:8] == 0.0)
 
 
 # ---------------------------------------------------------------------------- shocked columns
@@ -118,8 +126,8 @@ def test_higher_order_is_at_least_as_accurate_as_p1_on_shocked_columns(kind, k, 
 @pytest.mark.parametrize("p", [2, 3])
 def test_smooth_column_keeps_order_p_plus_1(p: int) -> None:
     """The smooth column of ``problems.smooth_run`` with subcell: observed order between the
-    two finest meshes above p + 0.5, and on the finest mesh no element blended except in the
-    tails next to the pure layers (means within 1e-2 of 0 or 1, weights up to 0.23)."""
+    two finest meshes above p + 0.5 (measured 3.35 at p = 2, 4.94 at p = 3, as with the bounds
+    limiter alone), and no element blended on the finest mesh."""
     _, meshes, cfl = P.SMOOTH_SEQUENCES[p]
     errs = []
     for nz in meshes:
@@ -139,11 +147,7 @@ def test_smooth_column_keeps_order_p_plus_1(p: int) -> None:
         errs.append(P.l1_error_column(res, P.smooth_exact))
     orders = P.observed_orders(1.0 / np.array(meshes), errs)
     assert orders[-1] > p + 0.5, (errs, orders)
-    # blended only in the exponential tails next to the pure layers, where the polynomial
-    # reaches for 0 or 1 (the bounds part of the weight): means within 1e-2 of a bound
-    a = semi.subcell.alpha(st.U)
-    m = st.U @ semi.tables.mean
-    assert np.all((a == 0.0) | (np.minimum(m, 1.0 - m) < 1e-2)), (a, m)
+    assert np.all(semi.subcell.alpha(st.U) == 0.0)
 
 
 # ---------------------------------------------------------------------------- sections
@@ -161,12 +165,14 @@ def test_section_reaches_its_steady_state_and_p3_beats_p1() -> None:
     assert e3 <= e1, (e3, e1)
 
 
-def test_section_80x40_p2_reaches_its_steady_state() -> None:
+def test_section_80x40_p2_reaches_its_steady_state_with_the_bounds_part(monkeypatch) -> None:
     """Figure 2(a) with basal slip on 80 x 40 at p = 2, time stepping from the fill: with the
-    bounds part of the weight the run stops at steady_tol = 1e-8 (without it the residual
-    stalled at 2e-5 to 7e-5 in an element that the bounds limiter clipped), in [0, 1],
-    conservative, and at least as accurate as venkat p = 1 on the same mesh (measured L1
-    1.22e-2 against 1.24e-2)."""
+    bounds part of the weight (``subcell.BOUNDS``, off by default: it costs the smooth column
+    its order at p = 3) the run stops at steady_tol = 1e-8 (without it the residual stalls at
+    2e-5 to 7e-5 in an element that the bounds limiter clips), in [0, 1], conservative, and at
+    least as accurate as venkat p = 1 on the same mesh (measured L1 1.22e-2 against
+    1.24e-2)."""
+    monkeypatch.setattr(subcell, "BOUNDS", True)
     res, e = P.section_error(2, "subcell", "transient", 80, 40)
     assert res.summary["steady"], res.summary["steady_rate"]
     _in_bounds_and_conservative(res.summary)

@@ -31,7 +31,26 @@ measured (``docs/numerics.md``, "Sub-cell shock capturing"):
 * the mean mode counts as ``max(m0, 1 - m0)``, the same for either species, so that a smooth
   rise out of a pure region (phi ~ 0) is not a large share of a tiny energy;
 * ``alpha_max = 1`` (Trixi's default is 0.5): with any DG share left in a shocked p = 3 element
-  the steady section stalls (alpha frozen at 0.5 too), at 1 it converges.
+  the steady section stalls (alpha frozen at 0.5 too), at 1 it converges;
+* for p >= 2 a bounds part, ``alpha >= s((rho - r0) / (1 - r0))`` with rho the share of its
+  room to 0 or 1 that the element's polynomial uses (``subcell_kernels._bounds_weight``,
+  ``r0 = BOUNDS_R0``): an element that touches a bound is pure FV, whose update stays in
+  bounds, so the bounds limiter need not clip it.  Without it the 80 x 40 section at p = 2 did
+  not reach its steady state (a limit cycle of the DG update and the clipping in an almost pure
+  element the modal indicator does not flag); with it the run is a smooth map there and stops
+  at steady_tol (L1 1.22e-2, t = 2.0; p = 3: 9.0e-3, t = 2.0).  Not at p = 1, where it makes
+  the section oscillate (residual 1e-3).  It is OFF (:data:`BOUNDS`), because it also blends
+  the exponential tails of the smooth column next to its pure layers (means 1e-7 .. 1e-2,
+  weights up to 0.23): at p = 3 on 10 .. 80 elements the L1 error was 5.4e-3 .. 2.4e-5 against
+  3.5e-4 .. 5.2e-8 without it (observed order 3.5 instead of 4.9).  Counting the room to the
+  bound as at least 0.1 restores the smooth column on the fine meshes (5.2e-8 on 80) but the
+  section stalls again (1.2e-5): the element that stalls it is that near a bound.
+  Rejected: raising alpha to the smallest weight that keeps the forward-Euler update in bounds
+  (the IDP blending of Rueda-Ramirez, Pazner & Gassner 2022, per element): that weight jumps to
+  1 wherever the FV value sits at a bound (a pure region) and its slope in U is O(1 / dt).
+  Evaluated at the check points of the bounds limiter, the section stalled already on 20 x 10
+  at p = 2, 3; at the Lobatto nodes (where the FV values are in bounds) p = 1 stalled on every
+  mesh from 28 x 20 (8.5e-6 .. 7.5e-6 on 80 x 40) and p = 2 on 40 x 20 and 80 x 40 (2e-8, 8e-8).
 
 Conservation for any alpha: the FV fluxes at an element face are the Godunov fluxes of the
 element traces, the values the DG face term integrates.  In 1-D a face is a point and the
@@ -71,6 +90,9 @@ Array = np.ndarray
 ALPHA_MIN = 1e-3
 #: Exponent of the logistic in ln E, ``alpha = 1 / (1 + (T / E)**HILL)`` (module docstring).
 HILL = 2.0
+#: The bounds part of the weight is off: it lets the 80 x 40 section reach its steady state at
+#: p = 2, but blends the smooth column's tails next to its pure layers (module docstring).
+BOUNDS = False
 #: The bounds part of the weight starts where an element uses this share of its room to 0 or 1
 #: (``subcell_kernels._bounds_weight``; p >= 2 only, docs/numerics.md says why).
 BOUNDS_R0 = 0.5
@@ -124,7 +146,7 @@ class SubcellBlend:
             self._prepare_1d(semi, st, inner)
         self.last_alpha: Array | None = None
         # the bounds part of the weight (``subcell_kernels._bounds_weight``), from p = 2 on
-        self.r0 = BOUNDS_R0 if t.p >= 2 else 1.0
+        self.r0 = BOUNDS_R0 if (BOUNDS and t.p >= 2) else 1.0
         self.room = BOUNDS_ROOM
         self.Vc = c(t.Vc)
         self.cmean, self.cone = c(t.mean), c(t.one)
