@@ -3,10 +3,13 @@
     python benchmarks/subcell_compare.py            # the full comparison
     python benchmarks/subcell_compare.py --quick    # coarse meshes only (a smoke run)
     python benchmarks/subcell_compare.py --only subcell   # re-measure one limiter's rows
+    python benchmarks/subcell_compare.py --only subcell --bounds   # with the bounds part
 
 ``--only LIMITER`` runs that limiter alone and keeps the other limiter's rows from the results
 file already there (marked ``"kept": true``: measured in an earlier run, so their wall times
-are not from the same run as the new rows).
+are not from the same run as the new rows).  ``--bounds`` switches on the bounds part of the
+blending weight (``dgseg.dg.subcell.BOUNDS``, off by default) and writes
+benchmarks/results/subcell_compare_bounds{,_quick}.json (its kept rows from that file).
 
 ``solver.limiter = "venkat"`` (the default) against ``"subcell"`` (``dgseg/dg/subcell.py``), same
 mesh, same CFL, same integrator, on the shocked problems of ``docs/numerics.md`` ("Sub-cell shock
@@ -37,6 +40,7 @@ import math
 
 import _common as C  # noqa: I001  (pins BLAS threads before numpy is imported)
 
+from dgseg.dg import subcell
 from dgseg.problems import column_error, section_error
 
 LIMITERS = ("venkat", "subcell")
@@ -80,9 +84,9 @@ def section(nx: int, nz: int, p: int, limiter: str, mode: str) -> dict:
     return row
 
 
-def _kept_rows(args) -> dict[str, list[dict]]:
+def _kept_rows(args, name: str) -> dict[str, list[dict]]:
     """The rows of the other limiters from the results file there, per problem."""
-    name = "subcell_compare_quick.json" if args.quick else "subcell_compare.json"
+    name = f"{name}_quick.json" if args.quick else f"{name}.json"
     path = (C.RESULTS if args.outdir is None else C.pathlib.Path(args.outdir)) / name
     old = json.loads(path.read_text())["problems"]
     return {
@@ -110,10 +114,14 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="coarse meshes only")
     ap.add_argument("--outdir", default=None, help="where to write (default benchmarks/results)")
     ap.add_argument("--only", choices=LIMITERS, default=None, help="re-measure one limiter")
+    ap.add_argument("--bounds", action="store_true", help="the bounds part of the weight on")
     args = ap.parse_args()
+    name = "subcell_compare_bounds" if args.bounds else "subcell_compare"
+    if args.bounds:
+        subcell.BOUNDS = True
     C.set_threads(1)
     limiters = LIMITERS if args.only is None else (args.only,)
-    kept = _kept_rows(args) if args.only is not None else {}
+    kept = _kept_rows(args, name) if args.only is not None else {}
     warm_up(limiters)
     n_col = 50 if args.quick else 200
     ladder = [50, 100] if args.quick else [50, 100, 200, 400, 800]
@@ -148,7 +156,8 @@ def main() -> None:
         out["problems"][name] = {"alpha": 0.5, "mesh": list(sec), "runs": rows}
         _print(name, rows)
     out.update(C.record())
-    path = C.write_json("subcell_compare", out, args.outdir, args.quick)
+    out["bounds"] = subcell.BOUNDS
+    path = C.write_json(name, out, args.outdir, args.quick)
     print(f"wrote {path}")
 
 
