@@ -522,6 +522,41 @@ def subcell_table(d: dict) -> list[str]:
     return out
 
 
+def subcell_bounds_table(default: dict, bounds: dict) -> list[str]:
+    """docs/numerics.md, "Sub-cell shock capturing": subcell without and with the bounds part."""
+    out = []
+    picks = [
+        ("uniform column, k = 0.1", "column_small_k", None),
+        ("uniform column, k = 10", "column_large_k", None),
+        ("graded column", "graded", 200),
+        ("section, time stepping", "section", None),
+        ("section, x-marching", "march", None),
+    ]
+
+    def pick(d: dict, key: str, p: int, nz: int | None) -> dict:
+        runs = d["problems"][key]["runs"]
+        return next(
+            r
+            for r in runs
+            if r["limiter"] == "subcell" and r["p"] == p and (nz is None or r["nz"] == nz)
+        )
+
+    for label, key, nz in picks:
+        for p in range(1, 4):
+            a, b = pick(default, key, p, nz), pick(bounds, key, p, nz)
+            mesh = f"{a['nx']} x {a['nz']}" if "nx" in a else f"{a['nz']}"
+
+            def cell(r: dict) -> str:
+                if "steady" not in r:
+                    return f"{r['error']:.2e}"
+                if not r["steady"]:
+                    return f"{r['error']:.2e} (not steady)"
+                return f"{r['error']:.2e} (t = {r['final_time']:.2f})"
+
+            out.append(f"| {label} | {mesh} | {p} | {cell(a)} | {cell(b)} |")
+    return out
+
+
 # (document, results files, row builder): every row the builder makes must be in the document
 TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("README.md", ("stability.json",), stability_table),
@@ -537,6 +572,11 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
+    (
+        "docs/numerics.md",
+        ("subcell_compare.json", "subcell_compare_bounds.json"),
+        subcell_bounds_table,
+    ),
     (
         "docs/dpm.md",
         (
@@ -620,6 +660,23 @@ def _local_steps(problem: str) -> Callable[[dict], float]:
 
 
 CLAIMS: list[Claim] = [
+    C(
+        NUMERICS,
+        "on 80 elements the L1 error is {} against {} without it at p = 2 and {} against {} at "
+        "p = 3, where the observed order between the two finest meshes falls from {} to {} "
+        "(weights up to {} on the finest mesh)",
+        V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=True].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=True].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].orders[2]", "{:.2f}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=True].orders[2]", "{:.2f}"),
+        V(
+            "subcell_smooth.json",
+            "runs[p=3,limiter=subcell,bounds=True].alpha_max_finest",
+            "{:.2f}",
+        ),
+    ),
     # README, Quick start
     C(
         README,
