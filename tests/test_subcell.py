@@ -154,15 +154,17 @@ def test_smooth_column_keeps_order_p_plus_1(p: int) -> None:
 
 
 def test_section_reaches_its_steady_state_and_p3_beats_p1() -> None:
-    """Figure 2(a) with basal slip on 20 x 10 from the fill: with subcell p = 3 stops at its
-    steady tolerance 1e-8 (the smooth limiter at p = 3 does not by t = 20), stays in [0, 1],
-    conserves, and is more accurate than p = 1 with either limiter against the exact steady
-    state (measured 2.7e-2 against 3.4e-2 venkat, 4.3e-2 subcell p = 1)."""
-    res3, e3 = P.section_error(3, "subcell")
-    assert res3.summary["steady"], res3.summary["steady_rate"]
-    _in_bounds_and_conservative(res3.summary)
-    e1 = min(P.section_error(1, "venkat")[1], P.section_error(1, "subcell")[1])
-    assert e3 <= e1, (e3, e1)
+    """Figure 2(a) with basal slip on 20 x 10 from the fill: with subcell p = 1, 2, 3 stop at
+    their steady tolerance 1e-8 (the smooth limiter at p = 3 does not by t = 20), stay in
+    [0, 1], conserve, and the error falls with p against the exact steady state (measured
+    4.30e-2, 3.76e-2, 2.72e-2); p = 3 is also below p = 1 with the smooth limiter (3.4e-2)."""
+    errs = {}
+    for p in (1, 2, 3):
+        res, errs[p] = P.section_error(p, "subcell")
+        assert res.summary["steady"], (p, res.summary["steady_rate"])
+        _in_bounds_and_conservative(res.summary)
+    assert errs[3] <= errs[2] <= errs[1], errs
+    assert errs[3] <= P.section_error(1, "venkat")[1], errs
 
 
 def test_section_80x40_p2_reaches_its_steady_state_with_the_bounds_part(monkeypatch) -> None:
