@@ -648,7 +648,41 @@ def column_lts_table(d: dict) -> list[str]:
     return out
 
 
-# (document, results files, row builder): every row the builder makes must be in the document
+def subcell_bounds_table(default: dict, bounds: dict) -> list[str]:
+    """docs/numerics.md, "Sub-cell shock capturing": subcell without and with the bounds part."""
+    out = []
+    picks = [
+        ("uniform column, k = 0.1", "column_small_k", None),
+        ("uniform column, k = 10", "column_large_k", None),
+        ("graded column", "graded", 200),
+        ("section, time stepping", "section", None),
+        ("section, x-marching", "march", None),
+    ]
+
+    def pick(d: dict, key: str, p: int, nz: int | None) -> dict:
+        runs = d["problems"][key]["runs"]
+        return next(
+            r
+            for r in runs
+            if r["limiter"] == "subcell" and r["p"] == p and (nz is None or r["nz"] == nz)
+        )
+
+    for label, key, nz in picks:
+        for p in range(1, 4):
+            a, b = pick(default, key, p, nz), pick(bounds, key, p, nz)
+            mesh = f"{a['nx']} x {a['nz']}" if "nx" in a else f"{a['nz']}"
+
+            def cell(r: dict) -> str:
+                if "steady" not in r:
+                    return f"{r['error']:.2e}"
+                if not r["steady"]:
+                    return f"{r['error']:.2e} (not steady)"
+                return f"{r['error']:.2e} (t = {r['final_time']:.2f})"
+
+            out.append(f"| {label} | {mesh} | {p} | {cell(a)} | {cell(b)} |")
+    return out
+
+
 def adaptive_march_table(d: dict) -> list[str]:
     """docs/steady.md's table of the adapted psi march against uniform and graded psi meshes."""
     out = []
@@ -699,6 +733,7 @@ def _am_peer(mesh: str) -> Callable[[dict], dict]:
     return lambda d: next(c for c in d["against_peer"] if c["peer"] == mesh)
 
 
+# (document, results files, row builder): every row the builder makes must be in the document
 TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("README.md", ("stability.json",), stability_table),
     ("docs/performance.md", ("time_to_answer.json",), time_to_answer_table),
@@ -724,6 +759,11 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/performance.md", ("section_speed_limiters.json",), section_limiters_table),
     ("docs/performance.md", ("section_speed.json",), section_speed_table),
     ("docs/performance.md", ("section_speed_limiters.json",), section_lean_table),
+    (
+        "docs/numerics.md",
+        ("subcell_compare.json", "subcell_compare_bounds.json"),
+        subcell_bounds_table,
+    ),
     (
         "docs/dpm.md",
         (
@@ -822,6 +862,23 @@ def _local_steps(problem: str) -> Callable[[dict], float]:
 
 
 CLAIMS: list[Claim] = [
+    C(
+        NUMERICS,
+        "on 80 elements the L1 error is {} against {} without it at p = 2 and {} against {} at "
+        "p = 3, where the observed order between the two finest meshes falls from {} to {} "
+        "(weights up to {} on the finest mesh)",
+        V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=True].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=True].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].orders[2]", "{:.2f}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=True].orders[2]", "{:.2f}"),
+        V(
+            "subcell_smooth.json",
+            "runs[p=3,limiter=subcell,bounds=True].alpha_max_finest",
+            "{:.2f}",
+        ),
+    ),
     # README, Quick start
     C(
         README,

@@ -16,6 +16,7 @@ import pytest
 
 import dgseg
 from dgseg import problems as P
+from dgseg.dg import subcell
 from dgseg.dg.fields import project_initial
 from dgseg.dg.subcell import SubcellBlend, step_factor
 from dgseg.dg.tables import subcell_tables, tables_1d, tables_2d, tables_2d_lobatto_faces
@@ -64,19 +65,29 @@ def test_step_factor_keeps_the_smallest_sub_cell_inside_its_cfl() -> None:
     assert step_factor(3, 0.5) == 1.0
 
 
-def test_indicator_flags_a_jump_and_leaves_smooth_data_alone() -> None:
+@pytest.mark.parametrize("bounds", [False, True])
+def test_indicator_flags_a_jump_and_leaves_smooth_data_alone(bounds: bool, monkeypatch) -> None:
     """alpha in [0, alpha_max]; about alpha_max in the element holding a jump (the logistic
-    approaches it), at least half that beside it, 0 where the data are linear or constant."""
+    approaches it), at least half that beside it, 0 where the data are linear or constant
+    (away from 0 and 1 for the bounds part); with the bounds part (``subcell.BOUNDS``, off by
+    default) 1 in a linear element that reaches 0 and half that beside it."""
+    monkeypatch.setattr(subcell, "BOUNDS", bounds)
     case = P.column_case(mesh__nz=20, solver__order=3, solver__limiter="subcell")
     semi = build_semidiscretisation(case)
     blend = semi.subcell
     assert isinstance(blend, SubcellBlend)
-    U = project_initial(semi, lambda z: np.where(z > 0.512, 1.0, 0.3 * z))
+    U = project_initial(semi, lambda z: np.where(z > 0.512, 1.0, 0.05 + 0.3 * z))
     a = blend.alpha(U)
     assert a.min() >= 0.0 and a.max() <= case.solver.subcell_alpha_max
     assert a[10] > 0.99 * case.solver.subcell_alpha_max
     assert a[9] >= 0.5 * a[10] and a[11] >= 0.5 * a[10]
     assert np.all(a[:8] == 0.0) and np.all(a[13:] == 0.0)
+    a = blend.alpha(project_initial(semi, lambda z: np.where(z > 0.512, 1.0, 0.3 * z)))
+    if bounds:
+        assert a[0] == pytest.approx(1.0) and a[1] == pytest.approx(0.5)
+        assert np.all(a[2:8] == 0.0)
+    else:
+        assert np.all(a[:8] == 0.0)
 
 
 # ---------------------------------------------------------------------------- shocked columns
@@ -143,15 +154,31 @@ def test_smooth_column_keeps_order_p_plus_1(p: int) -> None:
 
 
 def test_section_reaches_its_steady_state_and_p3_beats_p1() -> None:
-    """Figure 2(a) with basal slip on 20 x 10 from the fill: with subcell p = 3 stops at its
-    steady tolerance 1e-8 (the smooth limiter at p = 3 does not by t = 20), stays in [0, 1],
-    conserves, and is more accurate than p = 1 with either limiter against the exact steady
-    state (measured 2.7e-2 against 3.4e-2 venkat, 4.3e-2 subcell p = 1)."""
-    res3, e3 = P.section_error(3, "subcell")
-    assert res3.summary["steady"], res3.summary["steady_rate"]
-    _in_bounds_and_conservative(res3.summary)
-    e1 = min(P.section_error(1, "venkat")[1], P.section_error(1, "subcell")[1])
-    assert e3 <= e1, (e3, e1)
+    """Figure 2(a) with basal slip on 20 x 10 from the fill: with subcell p = 1, 2, 3 stop at
+    their steady tolerance 1e-8 (the smooth limiter at p = 3 does not by t = 20), stay in
+    [0, 1], conserve, and the error falls with p against the exact steady state (measured
+    4.30e-2, 3.76e-2, 2.72e-2); p = 3 is also below p = 1 with the smooth limiter (3.4e-2)."""
+    errs = {}
+    for p in (1, 2, 3):
+        res, errs[p] = P.section_error(p, "subcell")
+        assert res.summary["steady"], (p, res.summary["steady_rate"])
+        _in_bounds_and_conservative(res.summary)
+    assert errs[3] <= errs[2] <= errs[1], errs
+    assert errs[3] <= P.section_error(1, "venkat")[1], errs
+
+
+def test_section_80x40_p2_reaches_its_steady_state_with_the_bounds_part(monkeypatch) -> None:
+    """Figure 2(a) with basal slip on 80 x 40 at p = 2, time stepping from the fill: with the
+    bounds part of the weight (``subcell.BOUNDS``, off by default: it costs the smooth column
+    its order at p = 3) the run stops at steady_tol = 1e-8 (without it the residual stalls at
+    2e-5 to 7e-5 in an element that the bounds limiter clips), in [0, 1], conservative, and at
+    least as accurate as venkat p = 1 on the same mesh (measured L1 1.22e-2 against
+    1.24e-2)."""
+    monkeypatch.setattr(subcell, "BOUNDS", True)
+    res, e = P.section_error(2, "subcell", "transient", 80, 40)
+    assert res.summary["steady"], res.summary["steady_rate"]
+    _in_bounds_and_conservative(res.summary)
+    assert e <= 1.24e-2, e
 
 
 def test_marching_steady_mode_gains_from_subcell() -> None:
