@@ -94,6 +94,13 @@ TABLES: dict[str, dict[str, Key]] = {
         "refine": Key("float", 0.02, **POSITIVE, doc="refine where the indicator is above"),
         "coarsen": Key("float", 0.005, lo=0.0, doc="coarsen where it is below (< refine)"),
         "every": Key("int", 2, lo=1, doc="adapt the mesh every this many time steps"),
+        "stepping": _choice(
+            "python",
+            "python",
+            "compiled",
+            "local",
+            doc="column loop: adapt in Python, compiled, or local time steps (numerics.md)",
+        ),
     },
     "solver": {
         "order": Key("int", 1, lo=0, hi=3, doc="polynomial degree p"),

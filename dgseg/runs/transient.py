@@ -46,6 +46,7 @@ from ..errors import CaseError
 from ..io.outputs import Result, element_counts, new_summary, prepare_outdir, write_summary
 from ..io.progress import Progress
 from ..io.xdmf import XdmfSeriesWriter
+from .adapt_stepping import Counts, check_stepping, integrate_adaptive
 from .compose import build_semidiscretisation, initial_profile, make_limiter
 from .exact import errors_against_exact
 
@@ -81,6 +82,7 @@ def run_transient(
     from the last saved step of an earlier run of the same case in ``outdir``.
     """
     outdir = Path(outdir)
+    check_stepping(case)
     paths = prepare_outdir(case.name, outdir, force, restart) if write else {}
     semi = build_semidiscretisation(case)
     interrupt.check()  # set-up can take a while (tables, kernels): stop before the first write
@@ -143,7 +145,13 @@ def run_transient(
         nel = semi.ndofs // semi.tables.nb
         if adaptive:
             summary.update(
-                element_counts(nel, semi.tables.nb, semi.elements_max, adapt_cb.dofs_max)
+                # (a compiled route counts the meshes between its returns too: adapt_cb)
+                element_counts(
+                    nel,
+                    semi.tables.nb,
+                    max(semi.elements_max, adapt_cb.dofs_max // semi.tables.nb),
+                    adapt_cb.dofs_max,
+                )
             )
         else:
             summary.update(element_counts(nel, semi.tables.nb))
@@ -167,9 +175,13 @@ def run_transient(
     callbacks.append(balance)
     adapt_cb = None
     if adaptive:  # steady test, then adaptation, then the save of the adapted step
-        callbacks.append(steady_cb)
-        adapt_cb = AdaptCallback(semi, marks, case.adapt.every, dt)
-        callbacks.append(adapt_cb)
+        if case.adapt.stepping == "python":  # (the compiled routes refuse a steady stop)
+            callbacks.append(steady_cb)
+        if case.adapt.stepping == "python":
+            adapt_cb = AdaptCallback(semi, marks, case.adapt.every, dt)
+            callbacks.append(adapt_cb)
+        else:  # the compiled loop adapts (runs/adapt_stepping.py); it counts the elements
+            adapt_cb = Counts(semi)
         if write:
             callbacks.append(
                 AdaptiveSaveCallback(
@@ -194,6 +206,8 @@ def run_transient(
                 make_limiter(case, semi), case.solver.integrator, callbacks, admissible,
                 bounds=case.solver.limiter != "none",
             )  # fmt: skip
+        elif adaptive and case.adapt.stepping != "python":
+            final = integrate_adaptive(case, semi, U0, t0, dt, callbacks, admissible, adapt_cb)
         elif (stepper := column_stepper.stepper_for(semi, case.solver, step_size)) is not None:
             # the column's loop compiled, callbacks between chunks: the same steps and bits
             final = column_stepper.integrate(
