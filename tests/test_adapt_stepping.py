@@ -5,6 +5,8 @@ next to the Python route's, restart, the interrupt between chunks, and bad value
 
 from __future__ import annotations
 
+import json
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -109,8 +111,6 @@ def test_an_interrupt_between_chunks_keeps_the_saved_steps(stepping, tmp_path, m
     monkeypatch.setattr(adapt_stepping.interrupt, "check", check)
     with pytest.raises(KeyboardInterrupt):
         dgseg.run(graded(adapt__stepping=stepping), tmp_path, quiet=True)
-    import json
-
     info = json.loads((tmp_path / "column.json").read_text())
     assert info["status"] == "interrupted" and 0.0 < info["stopped_at"] < 0.5
     steps = read_series_meshes(tmp_path / "column.xdmf")
@@ -124,12 +124,18 @@ def test_an_interrupt_between_chunks_keeps_the_saved_steps(stepping, tmp_path, m
         ({"adapt.stepping": "local", "solver.integrator": "ssprk2"}, "ssprk3"),
         ({"adapt.stepping": "compiled", "mesh.levels": 0}, "mesh.levels > 0"),
         ({"adapt.stepping": "compiled", "time.steady_tol": 1e-6}, "steady_tol"),
-        ({"adapt.stepping": "local", "flow.D": 0.01}, "flow.D"),
+        ({"adapt.stepping": "compiled", "mesh.levels": 3}, "flow.shear_rate = 'constant'"),
     ],
 )
 def test_settings_a_route_cannot_take_are_refused_in_one_line(changes, says, tmp_path):
+    if "flow.shear_rate" in says:  # the shipped adaptive column with Bagnold's S(z)
+        doc = tomllib.loads((CASES / "column-graded-adaptive.toml").read_text())
+        doc.update(flow={"shear_rate": "bagnold", "M": 0.1}, compare="none")
+        case = dgseg.Case.from_dict(doc).replace(changes)
+    else:
+        case = graded().replace(changes)
     with pytest.raises(CaseError) as e:
-        dgseg.run(graded().replace(changes), tmp_path, quiet=True)
+        dgseg.run(case, tmp_path, quiet=True)
     msg = str(e.value)
     assert "adapt.stepping" in msg and changes["adapt.stepping"] in msg and says in msg
     assert "\n" not in msg
