@@ -117,7 +117,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="levels 0..2, one repeat")
     args = ap.parse_args()
-    base = dgseg.Case.from_toml(CASE)
+    # the adaptation in Python (the route these tables describe), whatever the case chooses
+    base = dgseg.Case.from_toml(CASE).replace({"adapt.stepping": "python"})
     nz = base.mesh.nz
     top = 2 if args.quick else 5
     repeats = 1 if args.quick else 3

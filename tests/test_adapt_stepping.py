@@ -6,6 +6,7 @@ next to the Python route's, restart, the interrupt between chunks, and bad value
 from __future__ import annotations
 
 import json
+import re
 import tomllib
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from dgseg.cli import main
 from dgseg.dg.fields import output_mesh
 from dgseg.errors import CaseError
 from dgseg.io.xdmf import read_series_meshes
-from dgseg.problems import column_case
+from dgseg.problems import column_case, section_case
 from dgseg.runs import adapt_stepping
 
 CASES = Path(__file__).parents[1] / "cases"
@@ -122,7 +123,7 @@ def test_an_interrupt_between_chunks_keeps_the_saved_steps(stepping, tmp_path, m
     [
         ({"adapt.stepping": "local", "solver.limiter": "venkat"}, "solver.limiter = 'bounds'"),
         ({"adapt.stepping": "local", "solver.integrator": "ssprk2"}, "ssprk3"),
-        ({"adapt.stepping": "compiled", "mesh.levels": 0}, "mesh.levels > 0"),
+        ({"adapt.stepping": "compiled", "mesh.levels": 2}, "scene = 'z'"),
         ({"adapt.stepping": "compiled", "time.steady_tol": 1e-6}, "steady_tol"),
         ({"adapt.stepping": "compiled", "mesh.levels": 3}, "flow.shear_rate = 'constant'"),
     ],
@@ -132,6 +133,8 @@ def test_settings_a_route_cannot_take_are_refused_in_one_line(changes, says, tmp
         doc = tomllib.loads((CASES / "column-graded-adaptive.toml").read_text())
         doc.update(flow={"shear_rate": "bagnold", "M": 0.1}, compare="none")
         case = dgseg.Case.from_dict(doc).replace(changes)
+    elif "scene" in says:  # the figure 2(a) section on an adapted mesh
+        case = section_case().replace(changes)
     else:
         case = graded().replace(changes)
     with pytest.raises(CaseError) as e:
@@ -151,7 +154,8 @@ def test_settings_a_route_cannot_take_are_refused_in_one_line(changes, says, tmp
 )
 def test_cli_exits_2_in_one_line(line, says, tmp_path, capsys):
     text = (CASES / "column-graded-adaptive.toml").read_text()
-    text = text.replace('stepping = "local"\n', "").replace("every = 2\n", f"every = 2\n{line}\n")
+    text = re.sub(r'stepping = "[a-z]*"\n', "", text)
+    text = text.replace("every = 2\n", f"every = 2\n{line}\n")
     text = text.replace('limiter = "bounds"', 'limiter = "venkat"')
     if "bagnold" in line:  # [flow] appears twice now: keep the second
         text = text.replace('[flow]\nshear_rate = "constant"\nS = 1.5\n', "")
@@ -163,3 +167,12 @@ def test_cli_exits_2_in_one_line(line, says, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("dgseg: error: ") and says in err[0], err
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_with_levels_zero_the_key_changes_nothing():
+    """On a uniform column nothing adapts: every value is the uniform run, bit for bit."""
+    runs = [
+        dgseg.run(graded(mesh__levels=0, adapt__stepping=s), write=False, quiet=True).U
+        for s in ("python", "compiled", "local")
+    ]
+    assert all(np.array_equal(runs[0], U) for U in runs[1:])

@@ -12,9 +12,10 @@ Both compiled routes return to Python between chunks: at every save time of the 
 (then the save writes the adapted mesh of that step), after ``CHUNK_STEPS`` steps
 (``"compiled"``) and at the end of every save interval (``"local"``), and
 ``interrupt.check()`` runs there.  They cover the column (``scene = "z"``) with
-``mesh.levels > 0``, constant ``S``, no diffusion, the global step and no steady-state stop;
-``"local"`` also only the ``bounds`` limiter and ``ssprk3``.  Anything else is refused with
-one line (:func:`check_stepping`), never silently sent to another loop.
+``mesh.levels > 0`` (with ``levels = 0`` the key has no effect), constant ``S``, no
+diffusion, the global step and no steady-state stop; ``"local"`` also only the ``bounds``
+limiter and ``ssprk3``.  Anything else is refused with one line (:func:`check_stepping`),
+never silently sent to another loop.
 """
 
 from __future__ import annotations
@@ -43,11 +44,11 @@ CHUNK_STEPS = 2000
 def check_stepping(case: Case) -> None:
     """Refuse an ``[adapt] stepping`` the case's other settings do not allow (one line)."""
     s = case.adapt.stepping
-    if s == "python":
+    if s == "python" or case.mesh.get("levels", 0) == 0:  # a uniform mesh: nothing to choose
         return
     key = "adapt.stepping"
-    if case.scene != "z" or case.mesh.levels == 0:
-        raise CaseError(key, s, "applies to a column with mesh.levels > 0 only; use 'python'")
+    if case.scene != "z":
+        raise CaseError(key, s, "applies to the column (scene = 'z') only; use 'python'")
     if case.flow.shear_rate != "constant":
         raise CaseError(key, s, "needs flow.shear_rate = 'constant' (Bagnold S: use 'python')")
     if case.flow.D:
