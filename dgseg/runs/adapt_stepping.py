@@ -43,8 +43,10 @@ CHUNK_STEPS = 2000
 
 def check_stepping(case: Case) -> None:
     """Refuse an ``[adapt] stepping`` the case's other settings do not allow (one line)."""
+    if case.mesh.get("levels", 0) == 0:  # a uniform mesh: nothing to adapt, nothing to choose
+        return
     s = case.adapt.stepping
-    if s == "python" or case.mesh.get("levels", 0) == 0:  # a uniform mesh: nothing to choose
+    if s == "python":
         return
     key = "adapt.stepping"
     if case.scene != "z":
