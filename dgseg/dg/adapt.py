@@ -334,6 +334,34 @@ def _adapt_tree_vec(tree: Tree, marks: Array, max_level: int, balanced: bool) ->
     )
 
 
+def coarsen_groups(tree: Tree, marks: Array) -> Array:
+    """Keys (sorted int64, one per parent) of the complete sibling groups of ``tree`` whose
+    leaves are all marked -1: the only places where ``adapt_tree`` can coarsen."""
+    cand = np.nonzero((marks < 0) & (tree.level > 0))[0]
+    if cand.size < 2**tree.dim:
+        return np.zeros(0, dtype=np.int64)
+    plv = tree.level[cand] - 1
+    pix = tree.index[cand] >> 1
+    key = plv.copy()
+    for d in range(tree.dim):  # level, then 24 bits per index (n0 2^levels is far less)
+        key = (key << 24) | pix[:, d]
+    uniq, counts = np.unique(key, return_counts=True)
+    return uniq[counts == 2**tree.dim]
+
+
+def may_change(tree: Tree, marks: Array, max_level: int, blocked: Array | None = None) -> bool:
+    """False if ``adapt_tree(tree, marks, max_level)`` surely returns ``tree``: nothing to
+    refine below ``max_level`` and no complete sibling group marked -1 outside ``blocked``
+    (groups that an earlier adaptation of this same tree, with nothing refined, could not
+    merge: on a balanced tree that depends only on the tree)."""
+    if np.any((marks > 0) & (tree.level < max_level)):
+        return True
+    groups = coarsen_groups(tree, marks)
+    if blocked is not None:
+        groups = groups[~np.isin(groups, blocked)]
+    return groups.size > 0
+
+
 def _adapt_tree_nd(tree: Tree, marks: Array, max_level: int, balanced: bool) -> Tree:
     """:func:`adapt_tree` for any dimension (dictionary lookups; the column has a fast path)."""
     refine = (marks > 0) & (tree.level < max_level)

@@ -58,7 +58,15 @@ from numpy.polynomial import legendre
 
 from ..physics import FluxModel, VelocityProfile
 from . import kernels
-from .adapt import Tree, adapt_solution, face_neighbours, locate, uniform_tree
+from .adapt import (
+    Tree,
+    adapt_solution,
+    coarsen_groups,
+    face_neighbours,
+    locate,
+    may_change,
+    uniform_tree,
+)
 from .adaptive_kernels import section_tree_kernel, slope_limit_tree
 from .limiters import LIMITERS, bounds_limiter
 from .riemann import godunov_flux, upwind_flux
@@ -131,7 +139,7 @@ class AdaptiveSection2D:
         self._kernel = section_tree_kernel(self.flux) if self.backend == "numba" else None
         self.ax = self.velocity.u_max
         self.az = _S_sup(self.S, self.S_of_z) * self.flux.max_abs_dF
-        self._unchanged = None  # (tree, marks) of the last adaptation that changed nothing
+        self._blocked = (None, None)  # (tree, sibling groups found unmergeable on it)
         self._T = side_tables(t)
         self._Tflat = np.ascontiguousarray(self._T.reshape(-1, t.nb))  # (12 nf, nb)
         self.set_tree(self.tree if self.tree is not None else uniform_tree((self.nx, self.nz)))
@@ -251,14 +259,16 @@ class AdaptiveSection2D:
         """Refine/coarsen by ``marks`` (one per element), switch to the new mesh and return the
         coefficients on it (``adapt.adapt_solution``: mass kept, bounds kept)."""
         marks = np.asarray(marks)
-        last = self._unchanged
-        if last is not None and last[0] is self.tree and np.array_equal(last[1], marks):
-            return U  # the same tree and marks gave no change last time (near a steady state)
+        blocked = self._blocked[1] if self._blocked[0] is self.tree else None
+        if not may_change(self.tree, marks, self.levels, blocked):
+            return U  # nothing to refine and only groups already found unmergeable
         tree, V = adapt_solution(self.tree, marks, U, self.tables, self.levels, balanced=True)
         if tree is not self.tree:
             self.set_tree(tree)
-        else:
-            self._unchanged = (tree, marks.copy())
+        elif not np.any((marks > 0) & (tree.level < self.levels)):
+            # nothing refined and nothing merged: these groups cannot merge on this tree
+            groups = coarsen_groups(tree, marks)
+            self._blocked = (tree, groups if blocked is None else np.union1d(blocked, groups))
         return V
 
     # -- the semidiscretisation ----------------------------------------------------------------
