@@ -1,15 +1,25 @@
 """The adaptive section against uniform meshes: L1 error, CPU time and elements per level.
 
-    python benchmarks/adaptive_section.py [--quick]
+    python benchmarks/adaptive_section.py [--quick] [--no-peer]
 
 The problem is ``problems.section_error``'s: figure 2(a) with basal slip alpha = 0.5 (L = 1.4,
 S = 1.5, homogeneous inflow phi0 = 0.6), p = 1 with the smooth limiter, time stepping to the
 steady state (tolerance 1e-8, at most t = 20); L1 error against the exact steady section
-(``dgseg.exact``, the JSON's ``l1_error``).  ``levels = 0..3`` on a 10 x 5 coarse mesh beside
-uniform meshes of (10 x 5) 2^L elements (the finest elements of level L).  Times are CPU
-seconds of the whole ``dgseg.run`` call (``time.process_time``: the machine is shared, wall
-time is not comparable between runs), the medians of ``repeats`` runs alternating adaptive and
-uniform; the first (compiling) run of each kind is discarded.
+(``dgseg.exact``, the JSON's ``l1_error``).  ``levels = 0..4`` on a 10 x 5 coarse mesh beside
+uniform meshes of (10 x 5) 2^L elements (the finest elements of level L).  Each level runs
+adaptively twice: with the default ``[adapt] every = 2`` (``adaptive``) and with
+``every = EVERY`` (``adaptive_every``: the mesh is adapted 8x less often; the marks keep a band
+of one refined neighbour, so the shocks may leave the finest elements for some steps in the
+transient, but the steady state, and its error, are those of the default to ~1e-10).  Times
+are CPU seconds of the whole ``dgseg.run`` call (``time.process_time``: the machine is shared,
+wall time is not comparable between runs), the medians of ``repeats`` runs alternating the
+three; the first (compiling) run of each kind is discarded.
+
+The FV peer (``peer/pyclaw_peer.py``, PyClaw classic, MC limiter, the same section with
+alpha = 0.5, run to the same steady tolerance) runs once per uniform mesh of ``PEER_MESHES``
+in the same run; its ``l1_error`` is the same 6 x 6 midpoint L1 as dgseg's (its cells
+constant), its ``cpu_seconds`` the CPU time of its time loop only (setup and build excluded).
+Skipped with ``--no-peer`` or without clawpack.
 
 Writes ``benchmarks/results/adaptive_section.json``.
 """
@@ -22,14 +32,18 @@ import statistics
 import time
 
 import _common  # noqa: I001  (pins BLAS threads before numpy is imported; this checkout first)
+import numpy as np
 
 import dgseg
+from dgseg.physics import LinearShear
 from dgseg.problems import section_case
 
 NX, NZ = 10, 5
+EVERY = 16
+PEER_MESHES = [(40, 20), (80, 40), (160, 80), (320, 160)]
 
 
-def case(levels: int, nx: int = NX, nz: int = NZ) -> dgseg.Case:
+def case(levels: int, nx: int = NX, nz: int = NZ, every: int | None = None) -> dgseg.Case:
     """The benchmark problem (module docstring) on nx x nz coarse elements with ``levels``."""
     changes = dict(
         flow__alpha=0.5,
@@ -44,7 +58,47 @@ def case(levels: int, nx: int = NX, nz: int = NZ) -> dgseg.Case:
     )
     if levels:
         changes["mesh__levels"] = levels
+    if every is not None:
+        changes["adapt__every"] = every
     return section_case(**changes)
+
+
+def run_peer(nx: int, nz: int) -> dict:
+    """The peer on the uniform nx x nz grid (module docstring)."""
+    from peer import pyclaw_peer
+    from work_precision import NMID, section_means_exact
+
+    c = case(0, nx, nz)
+    vel = LinearShear(c.flow.alpha)
+    r = pyclaw_peer.run_section(
+        c.k,
+        c.S,
+        vel.u,
+        lambda z: np.full_like(z, c.inflow.phi0),
+        c.initial.phi,
+        c.mesh.length,
+        nx,
+        nz,
+        c.time.end,
+        c.time.steady_tol,
+    )
+    assert NMID == 6  # the midpoints of l1_error_section
+    ex, _ = section_means_exact(c, nx, nz)
+    err = float(np.abs(r["q"][:, :, None, None] - ex).mean(axis=(2, 3)).sum())
+    return {
+        "mesh": [nx, nz],
+        "l1_error": err * c.mesh.length / (nx * nz),
+        "cpu_seconds": r["cpu"],
+        "steps": r["steps"],
+        "steady": r["steady"],
+        "final_time": r["final_time"],
+    }
+
+
+def cheapest_peer(peer: list[dict], error: float) -> dict | None:
+    """The cheapest peer run with an L1 error at or below ``error`` (None if none)."""
+    ok = [r for r in peer if r["l1_error"] <= error]
+    return min(ok, key=lambda r: r["cpu_seconds"]) if ok else None
 
 
 def measure(c: dgseg.Case) -> tuple[float, dict]:
@@ -70,32 +124,66 @@ def row(s: dict, cpu: list[float]) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="levels 0..1, one repeat")
+    ap.add_argument("--quick", action="store_true", help="levels 0..1, one repeat, no peer")
+    ap.add_argument("--no-peer", action="store_true", help="skip the PyClaw peer")
     args = ap.parse_args()
-    top = 1 if args.quick else 3
+    top = 1 if args.quick else 4
     repeats = 1 if args.quick else 3
     measure(case(1))  # compile the kernels of both kinds
     measure(case(0))
     rows = []
     for L in range(top + 1):
-        ada_cpu, uni_cpu = [], []
-        for _ in range(repeats):  # alternating, so a change of load hits both alike
+        cpu = {"ada": [], "every": [], "uni": []}
+        for _ in range(repeats):  # alternating, so a change of load hits all alike
             c, sa = measure(case(L))
-            ada_cpu.append(c)
+            cpu["ada"].append(c)
+            c, se = measure(case(L, every=EVERY))
+            cpu["every"].append(c)
             c, su = measure(case(0, NX * 2**L, NZ * 2**L))
-            uni_cpu.append(c)
-        ada, uni = row(sa, ada_cpu), row(su, uni_cpu)
+            cpu["uni"].append(c)
+        ada, eve, uni = row(sa, cpu["ada"]), row(se, cpu["every"]), row(su, cpu["uni"])
         rows.append(
-            {"levels": L, "adaptive": ada, "uniform": uni, "uniform_mesh": [NX * 2**L, NZ * 2**L]}
+            {
+                "levels": L,
+                "adaptive": ada,
+                "adaptive_every": eve,
+                "uniform": uni,
+                "uniform_mesh": [NX * 2**L, NZ * 2**L],
+            }
         )
         print(
             f"L = {L}: adaptive L1 {ada['l1_error']:.3e} in {ada['cpu_seconds']:.2f} s CPU "
             f"({ada['elements_final']} elements, max {ada['elements_max']}, {ada['steps']} "
-            f"steps); uniform {NX * 2**L} x {NZ * 2**L}: L1 {uni['l1_error']:.3e} in "
-            f"{uni['cpu_seconds']:.2f} s CPU ({uni['steps']} steps)",
+            f"steps); every {EVERY}: L1 {eve['l1_error']:.3e} in {eve['cpu_seconds']:.2f} s "
+            f"(max {eve['elements_max']}); uniform {NX * 2**L} x {NZ * 2**L}: L1 "
+            f"{uni['l1_error']:.3e} in {uni['cpu_seconds']:.2f} s CPU ({uni['steps']} steps)",
             flush=True,
         )
-    out = {"coarse_mesh": [NX, NZ], "rows": rows, **_common.record()}
+    peer = []
+    if not (args.quick or args.no_peer):
+        try:
+            import clawpack  # noqa: F401
+        except ImportError:
+            print("no clawpack: the peer is skipped")
+        else:
+            for nx, nz in PEER_MESHES:
+                r = run_peer(nx, nz)
+                peer.append(r)
+                print(
+                    f"peer {nx} x {nz}: L1 {r['l1_error']:.3e} in {r['cpu_seconds']:.2f} s CPU",
+                    flush=True,
+                )
+            for r in rows:
+                best = cheapest_peer(peer, 1.02 * r["adaptive_every"]["l1_error"])
+                r["peer_same_error"] = best
+                if best is not None:
+                    r["speedup_vs_peer"] = best["cpu_seconds"] / r["adaptive_every"]["cpu_seconds"]
+                    print(
+                        f"L = {r['levels']}: peer {best['mesh'][0]} x {best['mesh'][1]} reaches "
+                        f"it in {best['cpu_seconds']:.2f} s: {r['speedup_vs_peer']:.1f}x",
+                        flush=True,
+                    )
+    out = {"coarse_mesh": [NX, NZ], "every": EVERY, "rows": rows, "peer": peer, **_common.record()}
     name = "adaptive_section_quick.json" if args.quick else "adaptive_section.json"
     path = _common.RESULTS / name
     path.write_text(json.dumps(out, indent=2) + "\n")

@@ -186,6 +186,16 @@ def locate(tree: Tree, level: int | Array, index: Array) -> Array:
     n0 = np.asarray(tree.n0, dtype=np.int64)
     top = int(max(tree.level.max(), level.max() if level.size else 0))
     inside = np.all((index >= 0) & (index < n0[None, :] << level[:, None]), axis=1)
+    cache = _LEAF_KEYS.setdefault(tree, {})
+    if int(np.prod(n0)) << (tree.dim * top) <= _DENSE_CELLS:
+        # the leaf of every cell of level ``top`` (one array read per query, no sort)
+        if ("dense", top) not in cache:
+            cache[("dense", top)] = _leaf_map(tree, top)
+        dense = cache[("dense", top)]
+        out = np.full(index.shape[0], -1, dtype=np.int64)
+        cells = index[inside] << (top - level[inside])[:, None]
+        out[inside] = dense[tuple(cells.T)]
+        return out
 
     def keys(lv: Array, ix: Array) -> Array:
         coarse = ix >> lv[:, None]
@@ -195,7 +205,6 @@ def locate(tree: Tree, level: int | Array, index: Array) -> Array:
             cid = cid * n0[d] + coarse[:, d]
         return cid * (1 << (tree.dim * top)) + _morton(local, top)
 
-    cache = _LEAF_KEYS.setdefault(tree, {})
     if top not in cache:  # the sorted keys of the leaves: a tree is looked up many times
         lk = keys(tree.level, tree.index)
         order = np.argsort(lk, kind="stable")
@@ -209,6 +218,31 @@ def locate(tree: Tree, level: int | Array, index: Array) -> Array:
 
 # sorted Morton keys of the leaves of a tree, per number of bits (trees are immutable)
 _LEAF_KEYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+# :func:`locate` maps every cell of the finest level to its leaf when there are at most this
+# many cells (8 bytes each); beyond that it bisects the sorted Morton keys
+_DENSE_CELLS = 1 << 22
+
+
+def _leaf_map(tree: Tree, top: int) -> Array:
+    """Array of shape ``n0 << top``: the leaf covering each cell of level ``top``."""
+    n0 = np.asarray(tree.n0, dtype=np.int64)
+    out = np.empty(tuple(n0 << top), dtype=np.int64)
+    for lv in np.unique(tree.level):
+        leaves = np.nonzero(tree.level == lv)[0]
+        b = 1 << (top - int(lv))  # cells per leaf and direction
+        off = np.arange(b)
+        sub = [
+            (tree.index[leaves, d, None] * b + off[None, :]).reshape(
+                (leaves.size,) + (1,) * d + (b,) + (1,) * (tree.dim - 1 - d)
+            )
+            for d in range(tree.dim)
+        ]
+        shape = (leaves.size,) + (b,) * tree.dim
+        out[tuple(np.broadcast_to(a, shape) for a in sub)] = np.broadcast_to(
+            leaves.reshape((-1,) + (1,) * tree.dim), shape
+        )
+    return out
 
 
 def balance_violations(tree: Tree) -> Array:
