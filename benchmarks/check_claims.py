@@ -503,14 +503,23 @@ def adaptive_section_table(d: dict) -> list[str]:
     """docs/numerics.md's table of the adaptive section against uniform meshes, per level."""
     out = []
     for r in d["rows"]:
-        a, u = r["adaptive"], r["uniform"]
+        a, e, u = r["adaptive"], r["adaptive_every"], r["uniform"]
         nx, nz = r["uniform_mesh"]
         out.append(
             f"| {r['levels']} | {a['l1_error']:.3e} | {a['cpu_seconds']:.2f} s "
-            f"| {a['elements_final']} ({a['elements_max']}) | {nx} x {nz} "
-            f"| {u['l1_error']:.3e} | {u['cpu_seconds']:.2f} s |"
+            f"| {e['cpu_seconds']:.2f} s | {a['elements_final']} ({a['elements_max']}) "
+            f"| {nx} x {nz} | {u['l1_error']:.3e} | {u['cpu_seconds']:.2f} s |"
         )
     return out
+
+
+def adaptive_section_peer_table(d: dict) -> list[str]:
+    """docs/numerics.md's table of the FV peer on the section of the adaptive benchmark."""
+    return [
+        f"| {r['mesh'][0]} x {r['mesh'][1]} | {r['l1_error']:.3e} | {r['cpu_seconds']:.2f} s "
+        f"| {r['steps']} |"
+        for r in d["peer"]
+    ]
 
 
 def subcell_table(d: dict) -> list[str]:
@@ -631,6 +640,7 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/steady.md", ("adaptive_march.json",), adaptive_march_bagnold_table),
     ("docs/steady.md", ("adaptive_march.json",), adaptive_march_peer_table),
     ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_table),
+    ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_peer_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
@@ -1173,7 +1183,10 @@ CLAIMS: list[Claim] = [
     C(
         "docs/numerics.md",
         "relative difference over the levels is {}) with fewer elements (at L = {}: {} at the end\n"
-        "and {} at most, against {}), but takes {} to {} times its CPU time at L >= 1",
+        "and {} at most, against {}). Adapted every 2 steps it takes {} to {} times the CPU\n"
+        "time of the uniform run at L >= 1; adapted every {} steps it reaches the same "
+        "steady state (L1\nequal to {} relative) and is faster than the uniform mesh from "
+        "L = {} on, {}x at L = {}",
         V(
             "adaptive_section.json",
             lambda d: max(
@@ -1198,6 +1211,62 @@ CLAIMS: list[Claim] = [
                 r["adaptive"]["cpu_seconds"] / r["uniform"]["cpu_seconds"] for r in d["rows"][1:]
             ),
             "{:.1f}",
+        ),
+        V("adaptive_section.json", "every", "{}"),
+        V(
+            "adaptive_section.json",
+            lambda d: max(
+                abs(r["adaptive_every"]["l1_error"] / r["adaptive"]["l1_error"] - 1)
+                for r in d["rows"]
+            ),
+            "{:.0e}",
+        ),
+        V(
+            "adaptive_section.json",
+            lambda d: next(
+                r["levels"]
+                for r in d["rows"]
+                if all(
+                    q["adaptive_every"]["cpu_seconds"] < q["uniform"]["cpu_seconds"]
+                    for q in d["rows"]
+                    if q["levels"] >= r["levels"]
+                )
+            ),
+            "{}",
+        ),
+        V(
+            "adaptive_section.json",
+            lambda d: (
+                d["rows"][-1]["uniform"]["cpu_seconds"]
+                / d["rows"][-1]["adaptive_every"]["cpu_seconds"]
+            ),
+            "{:.1f}",
+        ),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["levels"], "{}"),
+    ),
+    C(
+        "docs/numerics.md",
+        "is not met: at L = {} (L1 {}) the cheapest peer grid with that error is\n"
+        "{} x {}, and the run adapted every {} steps takes {} times its CPU time. On one grid\n"
+        "the peer's run is about {} times cheaper than dgseg's uniform p = 1 run",
+        V("adaptive_section.json", lambda d: d["rows"][-1]["levels"], "{}"),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["adaptive_every"]["l1_error"], "{:.1e}"),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["peer_same_error"]["mesh"][0], "{}"),
+        V("adaptive_section.json", lambda d: d["rows"][-1]["peer_same_error"]["mesh"][1], "{}"),
+        V("adaptive_section.json", "every", "{}"),
+        V("adaptive_section.json", lambda d: 1.0 / d["rows"][-1]["speedup_vs_peer"], "{:.1f}"),
+        V(
+            "adaptive_section.json",
+            lambda d: round(
+                d["rows"][-1]["uniform"]["cpu_seconds"]
+                / next(
+                    p["cpu_seconds"]
+                    for p in d["peer"]
+                    if p["mesh"] == d["rows"][-1]["uniform_mesh"]
+                ),
+                -1,
+            ),
+            "{:.0f}",
         ),
     ),
     C(
