@@ -334,8 +334,7 @@ def _adapt_tree_vec(tree: Tree, marks: Array, max_level: int, balanced: bool) ->
     if cand.size == 0:
         return fine
     parents = np.column_stack([tree.level[cand] - 1, tree.index[cand] >> 1])
-    uniq, inv, counts = np.unique(parents, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.ravel()
+    uniq, inv, counts = _unique_rows(parents, return_counts=True)
     ok = counts == 2**dim  # complete sibling groups
     here = locate(fine, tree.level[cand], tree.index[cand])
     ok[np.unique(inv[fine.level[here] != tree.level[cand]])] = False  # a sibling was refined
@@ -366,6 +365,20 @@ def _adapt_tree_vec(tree: Tree, marks: Array, max_level: int, balanced: bool) ->
         np.concatenate([fine.level[keep], uniq[ok, 0]]),
         np.concatenate([fine.index[keep], uniq[ok, 1:]]),
     )
+
+
+def _unique_rows(rows: Array, return_counts: bool = False):
+    """``np.unique(rows, axis=0, return_inverse=True[, return_counts])`` for small non-negative
+    integer rows (a level, then indices below 2^24): one sort of int64 keys, the same order
+    (lexicographic), instead of the sort of a structured view."""
+    rows = np.asarray(rows, dtype=np.int64)
+    key = rows[:, 0].copy()
+    for d in range(1, rows.shape[1]):
+        key = (key << 24) | rows[:, d]
+    out = np.unique(key, return_index=True, return_inverse=True, return_counts=return_counts)
+    uniq = rows[out[1]]
+    inv = out[2].ravel()
+    return (uniq, inv, out[3]) if return_counts else (uniq, inv)
 
 
 def coarsen_groups(tree: Tree, marks: Array) -> Array:
@@ -704,10 +717,17 @@ def _apply(out, U, small: Tree, big: Tree, which: Array, host: Array, p: int, ki
         return
     h = host[which]
     dl = small.level[which] - big.level[h]
-    off = (small.index[which] - (big.index[h] << dl[:, None])) / (2.0**dl)[:, None]
-    sc = 2.0 ** (-dl.astype(float))
-    groups = np.unique(np.column_stack([off, sc]), axis=0, return_inverse=True)
-    keys, inv = groups[0], groups[1].ravel()
+    rel = small.index[which] - (big.index[h] << dl[:, None])  # offset in leaves of ``small``
+    # the kinds of sub-box, as np.unique(rows, axis=0) orders them (so that the projections
+    # are summed into the coarse leaves in the same order): (offset..., scale) ascending
+    kinds, inv = _unique_rows(np.column_stack([dl, rel]))
+    koff = kinds[:, 1:] / (2.0 ** kinds[:, :1])
+    ksc = 2.0 ** (-kinds[:, 0].astype(float))
+    keys_f = np.column_stack([koff, ksc])
+    order = np.lexsort(keys_f.T[::-1])
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    keys, inv = keys_f[order], rank[inv]
     for g, key in enumerate(keys):
         sel = inv == g
         o, c = tuple(float(v) for v in key[:-1]), float(key[-1])
