@@ -257,7 +257,11 @@ class AdaptiveSection2D:
 
     def adapt(self, marks: Array, U: Array) -> Array:
         """Refine/coarsen by ``marks`` (one per element), switch to the new mesh and return the
-        coefficients on it (``adapt.adapt_solution``: mass kept, bounds kept)."""
+        coefficients on it (``adapt.adapt_solution``: mass kept, bounds kept).
+
+        Skipped (``U`` returned as it is) when ``adapt.may_change`` says the marks cannot change
+        the tree: nothing to refine below ``levels`` and no complete sibling group marked -1
+        other than those an earlier call found unmergeable on this same tree."""
         marks = np.asarray(marks)
         blocked = self._blocked[1] if self._blocked[0] is self.tree else None
         if not may_change(self.tree, marks, self.levels, blocked):
