@@ -186,6 +186,16 @@ def locate(tree: Tree, level: int | Array, index: Array) -> Array:
     n0 = np.asarray(tree.n0, dtype=np.int64)
     top = int(max(tree.level.max(), level.max() if level.size else 0))
     inside = np.all((index >= 0) & (index < n0[None, :] << level[:, None]), axis=1)
+    cache = _LEAF_KEYS.setdefault(tree, {})
+    if int(np.prod(n0)) << (tree.dim * top) <= _DENSE_CELLS:
+        # the leaf of every cell of level ``top`` (one array read per query, no sort)
+        if ("dense", top) not in cache:
+            cache[("dense", top)] = _leaf_map(tree, top)
+        dense = cache[("dense", top)]
+        out = np.full(index.shape[0], -1, dtype=np.int64)
+        cells = index[inside] << (top - level[inside])[:, None]
+        out[inside] = dense[tuple(cells.T)]
+        return out
 
     def keys(lv: Array, ix: Array) -> Array:
         coarse = ix >> lv[:, None]
@@ -195,7 +205,6 @@ def locate(tree: Tree, level: int | Array, index: Array) -> Array:
             cid = cid * n0[d] + coarse[:, d]
         return cid * (1 << (tree.dim * top)) + _morton(local, top)
 
-    cache = _LEAF_KEYS.setdefault(tree, {})
     if top not in cache:  # the sorted keys of the leaves: a tree is looked up many times
         lk = keys(tree.level, tree.index)
         order = np.argsort(lk, kind="stable")
@@ -209,6 +218,31 @@ def locate(tree: Tree, level: int | Array, index: Array) -> Array:
 
 # sorted Morton keys of the leaves of a tree, per number of bits (trees are immutable)
 _LEAF_KEYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+# :func:`locate` maps every cell of the finest level to its leaf when there are at most this
+# many cells (8 bytes each); beyond that it bisects the sorted Morton keys
+_DENSE_CELLS = 1 << 22
+
+
+def _leaf_map(tree: Tree, top: int) -> Array:
+    """Array of shape ``n0 << top``: the leaf covering each cell of level ``top``."""
+    n0 = np.asarray(tree.n0, dtype=np.int64)
+    out = np.empty(tuple(n0 << top), dtype=np.int64)
+    for lv in np.unique(tree.level):
+        leaves = np.nonzero(tree.level == lv)[0]
+        b = 1 << (top - int(lv))  # cells per leaf and direction
+        off = np.arange(b)
+        sub = [
+            (tree.index[leaves, d, None] * b + off[None, :]).reshape(
+                (leaves.size,) + (1,) * d + (b,) + (1,) * (tree.dim - 1 - d)
+            )
+            for d in range(tree.dim)
+        ]
+        shape = (leaves.size,) + (b,) * tree.dim
+        out[tuple(np.broadcast_to(a, shape) for a in sub)] = np.broadcast_to(
+            leaves.reshape((-1,) + (1,) * tree.dim), shape
+        )
+    return out
 
 
 def balance_violations(tree: Tree) -> Array:
@@ -300,8 +334,7 @@ def _adapt_tree_vec(tree: Tree, marks: Array, max_level: int, balanced: bool) ->
     if cand.size == 0:
         return fine
     parents = np.column_stack([tree.level[cand] - 1, tree.index[cand] >> 1])
-    uniq, inv, counts = np.unique(parents, axis=0, return_inverse=True, return_counts=True)
-    inv = inv.ravel()
+    uniq, inv, counts = _unique_rows(parents, return_counts=True)
     ok = counts == 2**dim  # complete sibling groups
     here = locate(fine, tree.level[cand], tree.index[cand])
     ok[np.unique(inv[fine.level[here] != tree.level[cand]])] = False  # a sibling was refined
@@ -332,6 +365,48 @@ def _adapt_tree_vec(tree: Tree, marks: Array, max_level: int, balanced: bool) ->
         np.concatenate([fine.level[keep], uniq[ok, 0]]),
         np.concatenate([fine.index[keep], uniq[ok, 1:]]),
     )
+
+
+def _unique_rows(rows: Array, return_counts: bool = False):
+    """``np.unique(rows, axis=0, return_inverse=True[, return_counts])`` for small non-negative
+    integer rows (a level, then indices below 2^24): one sort of int64 keys, the same order
+    (lexicographic), instead of the sort of a structured view."""
+    rows = np.asarray(rows, dtype=np.int64)
+    key = rows[:, 0].copy()
+    for d in range(1, rows.shape[1]):
+        key = (key << 24) | rows[:, d]
+    out = np.unique(key, return_index=True, return_inverse=True, return_counts=return_counts)
+    uniq = rows[out[1]]
+    inv = out[2].ravel()
+    return (uniq, inv, out[3]) if return_counts else (uniq, inv)
+
+
+def coarsen_groups(tree: Tree, marks: Array) -> Array:
+    """Keys (sorted int64, one per parent) of the complete sibling groups of ``tree`` whose
+    leaves are all marked -1: the only places where ``adapt_tree`` can coarsen."""
+    cand = np.nonzero((marks < 0) & (tree.level > 0))[0]
+    if cand.size < 2**tree.dim:
+        return np.zeros(0, dtype=np.int64)
+    plv = tree.level[cand] - 1
+    pix = tree.index[cand] >> 1
+    key = plv.copy()
+    for d in range(tree.dim):  # level, then 24 bits per index (n0 2^levels is far less)
+        key = (key << 24) | pix[:, d]
+    uniq, counts = np.unique(key, return_counts=True)
+    return uniq[counts == 2**tree.dim]
+
+
+def may_change(tree: Tree, marks: Array, max_level: int, blocked: Array | None = None) -> bool:
+    """False if ``adapt_tree(tree, marks, max_level)`` surely returns ``tree``: nothing to
+    refine below ``max_level`` and no complete sibling group marked -1 outside ``blocked``
+    (groups that an earlier adaptation of this same tree, with nothing refined, could not
+    merge: on a balanced tree that depends only on the tree)."""
+    if np.any((marks > 0) & (tree.level < max_level)):
+        return True
+    groups = coarsen_groups(tree, marks)
+    if blocked is not None:
+        groups = groups[~np.isin(groups, blocked)]
+    return groups.size > 0
 
 
 def _adapt_tree_nd(tree: Tree, marks: Array, max_level: int, balanced: bool) -> Tree:
@@ -642,10 +717,17 @@ def _apply(out, U, small: Tree, big: Tree, which: Array, host: Array, p: int, ki
         return
     h = host[which]
     dl = small.level[which] - big.level[h]
-    off = (small.index[which] - (big.index[h] << dl[:, None])) / (2.0**dl)[:, None]
-    sc = 2.0 ** (-dl.astype(float))
-    groups = np.unique(np.column_stack([off, sc]), axis=0, return_inverse=True)
-    keys, inv = groups[0], groups[1].ravel()
+    rel = small.index[which] - (big.index[h] << dl[:, None])  # offset in leaves of ``small``
+    # the kinds of sub-box, as np.unique(rows, axis=0) orders them (so that the projections
+    # are summed into the coarse leaves in the same order): (offset..., scale) ascending
+    kinds, inv = _unique_rows(np.column_stack([dl, rel]))
+    koff = kinds[:, 1:] / (2.0 ** kinds[:, :1])
+    ksc = 2.0 ** (-kinds[:, 0].astype(float))
+    keys_f = np.column_stack([koff, ksc])
+    order = np.lexsort(keys_f.T[::-1])
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    keys, inv = keys_f[order], rank[inv]
     for g, key in enumerate(keys):
         sel = inv == g
         o, c = tuple(float(v) for v in key[:-1]), float(key[-1])
