@@ -115,6 +115,12 @@ TABLES: dict[str, dict[str, Key]] = {
         "cfl": Key("float", 0.9, lo=0.0, lo_open=True, hi=10.0, doc="fraction of stable step"),
         "integrator": _choice("ssprk3", *INTEGRATORS, doc="Runge-Kutta scheme, docs/numerics.md"),
         "dt": _choice("global", "global", "local", doc="step from global or per-element speeds"),
+        "stepper": _choice(
+            "python",
+            "python",
+            "compiled",
+            doc="time loop in Python or compiled (xz)",
+        ),
     },
     "time": {
         "end": Key("float", REQUIRED, **POSITIVE, doc="final time"),
@@ -362,6 +368,30 @@ def _resolve_solver_pairs(data: dict[str, Any]) -> None:
         )
     if solver["dt"] == "local" and (diffusive or data["mesh"].get("levels", 0) > 0):
         raise CaseError("solver.dt", "local", "with flow.D > 0 or mesh.levels > 0: 'global'")
+    if solver.get("stepper") == "compiled":
+        _check_compiled_stepper(data, solver, diffusive)
+
+
+def _check_compiled_stepper(data: dict[str, Any], solver: dict[str, Any], diffusive: bool) -> None:
+    """``solver.stepper = "compiled"`` (``dgseg.dg.section_stepper``) runs the uniform x-z
+    section's time stepping without diffusion, with the global step, the Shu-Osher schemes
+    and the limiters none/bounds/venkat/venkat_fused."""
+    allowed = (
+        "'python' unless scene = 'xz', time.mode = 'transient', mesh.levels = 0, flow.D = 0, "
+        "solver.dt = 'global', solver.limiter in none/bounds/venkat/venkat_fused and "
+        "solver.integrator not ck2n54"
+    )
+    ok = (
+        data.get("scene") == "xz"
+        and data.get("time", {}).get("mode", "transient") == "transient"
+        and data["mesh"].get("levels", 0) == 0
+        and not diffusive
+        and solver["dt"] == "global"
+        and solver["limiter"] in ("none", "bounds", "venkat", "venkat_fused")
+        and solver["integrator"] != "ck2n54"
+    )
+    if not ok:
+        raise CaseError("solver.stepper", "compiled", allowed)
 
 
 def _resolve_adapt(data: dict[str, Any]) -> None:

@@ -79,6 +79,7 @@ def test_resolved_case_fills_defaults():
         "cfl": 0.9,
         "integrator": "ssprk3",
         "dt": "global",
+        "stepper": "python",
     }
 
 

@@ -33,6 +33,7 @@ from ..dg.callbacks import (
 )
 from ..dg.diffusion import diffusion_operator, explicit_rhs, integrate_imex
 from ..dg.fields import initial_adapted, mass, output_mesh, phi_range, project_initial
+from ..dg.section_stepper import integrate_section
 from ..dg.timestepping import (
     AlignedLocalStep,
     Callback,
@@ -191,6 +192,11 @@ def run_transient(
                 U0, t0, case.time.end, dt, explicit_rhs(semi, op), op,
                 make_limiter(case, semi), case.solver.integrator, callbacks, admissible,
                 bounds=case.solver.limiter != "none",
+            )  # fmt: skip
+        elif case.solver.stepper == "compiled":  # the steps in numba (dg/section_stepper.py)
+            final = integrate_section(
+                semi, case.solver.limiter, U0, t0, case.time.end, dt, case.solver.integrator,
+                callbacks, admissible, venkat_K=case.solver.venkat_K,
             )  # fmt: skip
         else:
             final = integrate(
