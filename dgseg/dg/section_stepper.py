@@ -119,27 +119,30 @@ def _scheme_arrays(scheme: str):
     )
 
 
-@numba.njit(fastmath=_FM, inline="always")
-def _rhs(vol, faces, Y, out, vargs, fargs):
-    vol(Y, out, *vargs)
-    return faces(out, *fargs)
+# The templates below are compiled once per flux law and thread choice (:func:`_compiled`),
+# with the kernels as globals ``_vol``, ``_faces`` (the law's volume and face kernels), ``_kb``,
+# ``_kv``, ``_kf`` (bounds, venkat, fused limiter kernels): numba caches a function that calls
+# other compiled functions through its globals, not one that takes them as arguments.
 
 
-@numba.njit(fastmath=_FM, inline="always")
-def _limit(code, Y, lim, kb, kv, kf, tabs, eps2x, eps2z, gm, m):
+def _rhs(Y, out, vargs, fargs):
+    _vol(Y, out, *vargs)  # noqa: F821  (a global of the compiled copy)
+    return _faces(out, *fargs)  # noqa: F821
+
+
+def _limit(code, Y, tabs, eps2x, eps2z, gm, m):
     if code == _NONE:
         return
     mean, slope_x, slope_z, one, lin_x, lin_z, Vc, vcmax = tabs
     if code == _FUSED:
-        kf(Y, mean, slope_x, slope_z, one, lin_x, lin_z, eps2x, eps2z, gm, m, 0.0, 1.0)
+        _kf(Y, mean, slope_x, slope_z, one, lin_x, lin_z, eps2x, eps2z, gm, m, 0.0, 1.0)  # noqa: F821
         return
     if code == _VENKAT:
-        kv(Y, mean, slope_x, slope_z, one, lin_x, lin_z, eps2x, eps2z, gm, m)
+        _kv(Y, mean, slope_x, slope_z, one, lin_x, lin_z, eps2x, eps2z, gm, m)  # noqa: F821
     nb = Y.shape[2]
-    kb(Y.reshape((-1, nb)), Vc, mean, one, vcmax, 0.0, 1.0)
+    _kb(Y.reshape((-1, nb)), Vc, mean, one, vcmax, 0.0, 1.0)  # noqa: F821
 
 
-@numba.njit(fastmath=_FM)
 def _advance(
     U,
     t,
@@ -147,14 +150,9 @@ def _advance(
     t_end,
     dt_max,
     nmax,
-    vol,
-    faces,
     vargs,
     fargs,
     lim,
-    kb,
-    kv,
-    kf,
     tabs,
     eps2x,
     eps2z,
@@ -208,7 +206,7 @@ def _advance(
         if mode == 0:  # timestepping.ssp_step: c1 (Ui + dt L) + c0 U
             Ys[0] = Uc
             for i in range(ns):
-                rate = _rhs(vol, faces, Ys[i], Ls[0], vargs, fargs)
+                rate = _rhs(Ys[i], Ls[0], vargs, fargs)
                 inflow += dt * bw[i] * rate
                 c0 = c0s[i]
                 c1 = c1s[i]
@@ -226,11 +224,11 @@ def _advance(
                 else:
                     for k in range(n):
                         yo[k] = c1 * (yi[k] + dt * lv[k])
-                _limit(lim, Ys[i + 1], lim, kb, kv, kf, tabs, eps2x, eps2z, gm, m)
+                _limit(lim, Ys[i + 1], tabs, eps2x, eps2z, gm, m)
         else:  # timestepping._general_step: the terms of each row, summed in their order
             Ys[0] = Uc
             for i in range(ns):
-                rate = _rhs(vol, faces, Ys[i], Ls[i], vargs, fargs)
+                rate = _rhs(Ys[i], Ls[i], vargs, fargs)
                 inflow += dt * bw[i] * rate
                 yo = Ys[i + 1].reshape(n)
                 for k in range(n):
@@ -243,7 +241,7 @@ def _advance(
                         else:
                             s += w * Ls[-1 - j].reshape(n)[k]
                     yo[k] = s if abs(s) >= tiny else 0.0
-                _limit(lim, Ys[i + 1], lim, kb, kv, kf, tabs, eps2x, eps2z, gm, m)
+                _limit(lim, Ys[i + 1], tabs, eps2x, eps2z, gm, m)
         Uc[...] = Ys[ns]
         t = t_stop if abs(t + dt - t_stop) <= 1e-12 * max(1.0, t_stop) else t + dt
         steps += 1
@@ -288,6 +286,30 @@ def _advance(
     return Uc, Uold, t, dt, steps, nrhs, inflow_integral, code
 
 
+_COMPILED: dict[tuple[str, str], object] = {}
+
+
+def _compiled(fk: kernels.FluxKernels, pick: str):
+    """:func:`_advance` compiled for the flux kernels ``fk`` (``kernels.flux_kernels``) and
+    ``pick`` = "serial" or "parallel" (the kernels' copies), memoised and cached on disk."""
+    key = (fk.tag, pick)
+    if key not in _COMPILED:
+        g = dict(globals())
+        g.update(
+            _vol=getattr(fk.volume_2d, pick),
+            _faces=getattr(fk.faces_2d, pick),
+            _kb=getattr(kernels.bounds_kernel, pick),
+            _kv=getattr(kernels.venkat_2d_kernel, pick),
+            _kf=getattr(kernels.venkat_bounds_2d_kernel, pick),
+        )
+        inline = {"fastmath": _FM, "inline": "always"}
+        suffix = f"{fk.tag}_{pick}"
+        g["_rhs"] = numba.njit(**inline)(kernels._copy(_rhs, g, suffix))
+        g["_limit"] = numba.njit(**inline)(kernels._copy(_limit, g, suffix))
+        _COMPILED[key] = numba.njit(fastmath=_FM, cache=True)(kernels._copy(_advance, g, suffix))
+    return _COMPILED[key]
+
+
 class SectionStepper:
     """The compiled loop's fixed arguments for one section, limiter and scheme."""
 
@@ -298,17 +320,12 @@ class SectionStepper:
         t = semi.tables
         self.semi = semi
         pick = "parallel" if kernels.threads() > 1 else "serial"
-        fk = semi._kernels
-        self.vol = getattr(fk.volume_2d, pick)
-        self.faces = getattr(fk.faces_2d, pick)
+        self.advance_kernel = _compiled(semi._kernels, pick)
         self.vargs = tuple(semi._kvol) + tuple(semi._traces)
         self.fargs = tuple(semi._traces) + tuple(semi._kface)
         k = _kernel_tables(t)
         if "convex" not in k:
             k["convex"] = _convex_check_points(t)
-        self.kb = getattr(kernels.bounds_kernel, pick)
-        self.kv = getattr(kernels.venkat_2d_kernel, pick)
-        self.kf = getattr(kernels.venkat_bounds_2d_kernel, pick)
         self.tabs = tuple(
             k[n] for n in ("mean", "slope_x", "slope_z", "one", "lin_x", "lin_z", "Vc", "vcmax")
         )
@@ -342,9 +359,9 @@ class SectionStepper:
         mode, ns, c0s, c1s, start, src, wts, bydt, bw = self.scheme
         U = np.ascontiguousarray(state.U, dtype=float)
         mass0, inflow_before, bal_tol = balance
-        out = _advance(
-            U, state.t, t_stop, t_end, dt_max, nmax, self.vol, self.faces, self.vargs,
-            self.fargs, self.lim, self.kb, self.kv, self.kf, self.tabs, self.eps2x, self.eps2z,
+        out = self.advance_kernel(
+            U, state.t, t_stop, t_end, dt_max, nmax, self.vargs, self.fargs, self.lim,
+            self.tabs, self.eps2x, self.eps2z,
             self.gm, mode, ns, c0s, c1s, start, src, wts, bydt, bw, kernels.flush_tiny(),
             float(semi.cell_measure), float(domain_measure(semi)), steady_tol, mass0,
             inflow_before, state.inflow_integral, bal_tol, *self.adm,
