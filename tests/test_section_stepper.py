@@ -49,6 +49,7 @@ CASES = [
     dict(solver__order=1, solver__limiter="bounds", solver__integrator="ssprk5_2"),
     dict(solver__order=2, solver__limiter="venkat_fused", solver__integrator="ssprk3"),
     dict(solver__order=2, solver__limiter="venkat", solver__integrator="ssprk4_3"),
+    dict(solver__order=0, solver__integrator="ssprk10_2", **BAGNOLD),
     dict(
         solver__order=1,
         solver__limiter="venkat_fused",
@@ -139,3 +140,19 @@ def test_short_chunks_change_nothing():
 def test_compiled_stepper_refuses_what_it_does_not_run(changes):
     with pytest.raises(CaseError, match="solver.stepper"):
         _case("compiled", solver__order=1, **changes)
+
+
+def test_p0_takes_one_face_point_where_exact():
+    """At p = 0 the compiled loop runs the lean section (one face point) for the linear shear
+    with homogeneous inflow, and the full one for the Bagnold profile (section_lean refuses)."""
+    from dgseg.dg.section_stepper import SectionStepper
+    from dgseg.runs.compose import build_semidiscretisation
+
+    lean = SectionStepper(
+        build_semidiscretisation(_case("compiled", solver__order=0)), "venkat", "ssprk3"
+    )
+    full = SectionStepper(
+        build_semidiscretisation(_case("compiled", solver__order=0, **BAGNOLD)), "venkat", "ssprk3"
+    )
+    assert lean.lean and not full.lean
+    assert lean.fargs[0].shape[1] == 1 and full.fargs[0].shape[1] == 2  # face points

@@ -39,6 +39,7 @@ from . import kernels
 from .callbacks import BalanceCallback, SteadyStateCallback
 from .fields import domain_measure
 from .limiters import _convex_check_points, _kernel_tables
+from .section_lean import lean_section
 from .semidiscretisation import Section2D
 from .timestepping import (
     SCHEMES,
@@ -313,12 +314,21 @@ def _compiled(fk: kernels.FluxKernels, pick: str):
 class SectionStepper:
     """The compiled loop's fixed arguments for one section, limiter and scheme."""
 
-    def __init__(self, semi: Section2D, limiter: str, scheme: str, venkat_K: float = 5.0):
+    def __init__(
+        self, semi: Section2D, limiter: str, scheme: str, venkat_K: float = 5.0, lean: bool = True
+    ):
         why = unsupported(semi, limiter, scheme)
         if why:
             raise ValueError(why)
         t = semi.tables
         self.semi = semi
+        self.lean = False
+        if lean and t.p == 0:  # one face point where that is exact (dg/section_lean.py)
+            try:
+                semi = lean_section(semi)
+                self.lean = True
+            except ValueError:
+                pass
         pick = "parallel" if kernels.threads() > 1 else "serial"
         self.advance_kernel = _compiled(semi._kernels, pick)
         self.vargs = tuple(semi._kvol) + tuple(semi._traces)
@@ -334,6 +344,7 @@ class SectionStepper:
         self.lim = code[limiter] if t.p > 0 else _NONE
         if limiter == "venkat_fused" and t.p > 0 and k["convex"]:
             self.lim = _FUSED
+        semi = self.semi
         if semi.ghost_west is not None:  # the inflow means, as runs.compose.make_limiter
             gm = (semi.ghost_west[:, 0, :] * t.wf).sum(axis=-1)
         else:
@@ -388,6 +399,7 @@ def integrate_section(
     *,
     venkat_K: float = 5.0,
     chunk: int = 200,
+    lean: bool = True,
 ) -> State:
     """``timestepping.integrate`` for the section with the steps in :func:`_advance`.
 
@@ -395,8 +407,12 @@ def integrate_section(
     at every callback time, after a step where the steady residual of a
     :class:`SteadyStateCallback` among them falls below its tolerance, or the balance of a
     :class:`BalanceCallback` opens, or ``admissible`` could fail, and after ``chunk`` steps.
+
+    ``lean``: at p = 0, the right-hand side of ``section_lean.lean_section`` (one Gauss point
+    per face) where that integrates the face fluxes exactly; the same fluxes to round-off, 1.4
+    to 1.6 times cheaper (``docs/performance.md``, "Section speed").
     """
-    stepper = SectionStepper(semi, limiter, scheme, venkat_K)
+    stepper = SectionStepper(semi, limiter, scheme, venkat_K, lean)
     steady_tol = 0.0
     balance = (0.0, 0.0, math.inf)
     for cb in callbacks:
