@@ -11,13 +11,16 @@ solution), as in ``work_precision.py``.
 
     python benchmarks/section_speed.py [--rounds 3] [--quick] [--outdir DIR]
     python benchmarks/section_speed.py --limiters [--repeats 300]
+    python benchmarks/section_speed.py --stepper [--rounds 3]
     python benchmarks/section_speed.py --report   # summary and crossings again, from the JSON
 
 Writes benchmarks/results/section_speed.json.  ``--limiters`` times one stage limiter call
 instead (``venkat`` = the smooth limiter then the bounds limiter, against ``venkat_fused``,
 alternating call by call on copies of the same state: the section at t = 1, 80 x 40 and
 160 x 80, p = 1 and 2) beside one RHS, and one p = 0 RHS with two face points against one
-(``dgseg.dg.section_lean``), and writes section_speed_limiters.json.
+(``dgseg.dg.section_lean``), and writes section_speed_limiters.json.  ``--stepper`` runs the
+cheapest configuration of each p with the Python loop and with ``solver.stepper = "compiled"``
+(``dgseg.dg.section_stepper``), alternating, and writes section_speed_stepper.json.
 """
 
 from __future__ import annotations
@@ -52,8 +55,11 @@ QUICK_PLAN = ((0, PLAN[0][1], (10,)), (1, PLAN[1][1], (10,)))
 DEFAULT = ("venkat", "ssprk3")
 
 
-def run_once(p: int, nz: int, limiter: str, integrator: str) -> dict:
-    """One run to the steady state: CPU and wall seconds, steps, RHS, L1."""
+def run_once(
+    p: int, nz: int, limiter: str, integrator: str, stepper: str = "python", keep: bool = False
+) -> dict:
+    """One run to the steady state: CPU and wall seconds, steps, RHS, L1 (and the solution
+    if ``keep``)."""
     import dgseg
     from dgseg.problems import l1_error_section, section_case
 
@@ -64,6 +70,7 @@ def run_once(p: int, nz: int, limiter: str, integrator: str) -> dict:
         solver__order=p,
         solver__limiter=limiter,
         solver__integrator=integrator,
+        solver__stepper=stepper,
         time__mode="transient",
         time__end=20.0,
         time__steady_tol=1e-8,
@@ -83,7 +90,106 @@ def run_once(p: int, nz: int, limiter: str, integrator: str) -> dict:
         "l1": l1_error_section(case, res),
         "dofs": s["dofs"],
         "mass_balance": float(s["mass_balance"]),
+        **({"U": res.U} if keep else {}),
     }
+
+
+#: ``--stepper``: the cheapest configuration of each p (above), the Python loop against the
+#: compiled one (``solver.stepper``), meshes nz.
+STEPPER_PLAN = (
+    (0, ("venkat", "ssprk10_2"), (40, 80, 160)),
+    (1, ("venkat_fused", "ssprk3_2"), (40, 80)),
+)
+
+
+def measure_stepper(plan, rounds: int) -> list[dict]:
+    """Per (p, mesh): the Python and the compiled loop, alternating within every round; CPU
+    medians, their ratio, and the largest difference of the two final solutions."""
+    import numpy as np
+
+    C.set_threads(1)
+    for p, cfg, _ in plan:  # warm-up: compile (or load) every kernel the runs use
+        for stepper in ("python", "compiled"):
+            run_once(p, 10, *cfg, stepper)
+    rows = []
+    for p, (lim, integ), meshes in plan:
+        for nz in meshes:
+            runs = {"python": [], "compiled": []}
+            for _ in range(rounds):
+                for stepper in runs:
+                    runs[stepper].append(run_once(p, nz, lim, integ, stepper, keep=True))
+            a, b = runs["python"][0], runs["compiled"][0]
+            cpu = {k: statistics.median(r["cpu"] for r in v) for k, v in runs.items()}
+            rows.append(
+                {
+                    "p": p,
+                    "mesh": f"{2 * nz}x{nz}",
+                    "nx": 2 * nz,
+                    "nz": nz,
+                    "limiter": lim,
+                    "integrator": integ,
+                    "python_cpu": cpu["python"],
+                    "compiled_cpu": cpu["compiled"],
+                    "python_cpus": [r["cpu"] for r in runs["python"]],
+                    "compiled_cpus": [r["cpu"] for r in runs["compiled"]],
+                    "speedup": cpu["python"] / cpu["compiled"],
+                    "steps": a["steps"],
+                    "same_steps": a["steps"] == b["steps"],
+                    "final_time": a["final_time"],
+                    "python_l1": a["l1"],
+                    "compiled_l1": b["l1"],
+                    "max_difference": float(np.max(np.abs(a["U"] - b["U"]))),
+                    "mass_balance": max(r["mass_balance"] for v in runs.values() for r in v),
+                }
+            )
+    return rows
+
+
+def stepper_crossings(rows: list[dict], target: float = 1e-2) -> list[dict]:
+    """Per p and loop: CPU seconds at L1 = ``target``, log-log between the bracketing meshes."""
+    out = []
+    for p in sorted({r["p"] for r in rows}):
+        for loop in ("python", "compiled"):
+            rs = [
+                {
+                    "p": p,
+                    "limiter": r["limiter"],
+                    "integrator": loop,
+                    "nz": r["nz"],
+                    "cpu_median": r[f"{loop}_cpu"],
+                    "l1": r[f"{loop}_l1"],
+                }
+                for r in rows
+                if r["p"] == p
+            ]
+            c = crossings(rs, target)[0]
+            out.append({"p": p, "stepper": loop, "cpu": c["cpu"]})
+    for c in out:
+        py = next(d["cpu"] for d in out if d["p"] == c["p"] and d["stepper"] == "python")
+        c["speedup"] = py / c["cpu"] if (py and c["cpu"]) else None
+    return out
+
+
+SCOLS = [
+    ("p", "p", "{}"),
+    ("mesh", "mesh", ""),
+    ("limiter", "limiter", ""),
+    ("integrator", "integrator", ""),
+    ("python_cpu", "Python loop CPU s", "{:.3g}"),
+    ("compiled_cpu", "compiled CPU s", "{:.3g}"),
+    ("speedup", "speed-up", "{:.2f}x"),
+    ("steps", "steps", "{}"),
+    ("final_time", "t steady", "{:.2f}"),
+    ("python_l1", "L1", "{:.3e}"),
+    ("compiled_l1", "L1 compiled", "{:.3e}"),
+    ("max_difference", "max |difference|", "{:.1e}"),
+]
+SXCOLS = [
+    ("p", "p", "{}"),
+    ("stepper", "stepper", ""),
+    ("cpu", "CPU s at L1 = 1e-2", "{:.3g}"),
+    ("speedup", "speed-up", "{:.2f}x"),
+]
 
 
 def measure(plan, rounds: int) -> list[dict]:
@@ -353,7 +459,18 @@ def main() -> None:
     ap.add_argument("--limiters", action="store_true", help="time the stage limiters alone")
     ap.add_argument("--report", action="store_true", help="summary from the JSON, no runs")
     ap.add_argument("--repeats", type=int, default=300)
+    ap.add_argument(
+        "--stepper", action="store_true", help="the Python loop against solver.stepper = compiled"
+    )
     args = ap.parse_args()
+    if args.stepper:
+        rows = measure_stepper(STEPPER_PLAN, args.rounds)
+        print(C.table(rows, SCOLS))
+        xs = stepper_crossings(rows)
+        print(C.table(xs, SXCOLS))
+        data = {**C.record(), "rounds": args.rounds, "rows": rows, "crossings_1e-2": xs}
+        print(f"wrote {C.write_json('section_speed_stepper', data, args.outdir, False)}")
+        return
     if args.limiters:
         rows = measure_limiters(args.repeats)
         print(C.table(rows, LCOLS))

@@ -185,6 +185,9 @@ def _advance(
     m = np.empty((nz, nx))
     Ys = np.empty((ns + 1, nz, nx, nb))
     Ls = np.empty((ns, nz, nx, nb))
+    Yf = Ys.reshape((ns + 1, n))  # the same memory, flat per stage
+    Lf = Ls.reshape((ns, n))
+    wq = np.empty(max(src.size, 1))
     Uc = U.copy()
     Uold = U.copy()
     steps = 0
@@ -231,17 +234,25 @@ def _advance(
             for i in range(ns):
                 rate = _rhs(Ys[i], Ls[i], vargs, fargs)
                 inflow += dt * bw[i] * rate
-                yo = Ys[i + 1].reshape(n)
+                q0, q1 = start[i], start[i + 1]
+                for q in range(q0, q1):  # the row's weights, as _general_step makes them
+                    wq[q - q0] = wts[q] * dt if bydt[q] else wts[q]
+                # term by term over all values (vectorised): per value the same sum,
+                # 0 + w_0 a_0 + w_1 a_1 + ..., in the same order as kernels.combine
+                yo = Yf[i + 1]
+                for q in range(q0, q1):
+                    j = src[q]
+                    w = wq[q - q0]
+                    a = Yf[j] if j >= 0 else Lf[-1 - j]
+                    if q == q0:
+                        for k in range(n):
+                            yo[k] = w * a[k]
+                    else:
+                        for k in range(n):
+                            yo[k] += w * a[k]
                 for k in range(n):
-                    s = 0.0
-                    for q in range(start[i], start[i + 1]):
-                        j = src[q]
-                        w = wts[q] * dt if bydt[q] else wts[q]
-                        if j >= 0:
-                            s += w * Ys[j].reshape(n)[k]
-                        else:
-                            s += w * Ls[-1 - j].reshape(n)[k]
-                    yo[k] = s if abs(s) >= tiny else 0.0
+                    v = yo[k]
+                    yo[k] = v if abs(v) >= tiny else 0.0
                 _limit(lim, Ys[i + 1], tabs, eps2x, eps2z, gm, m)
         Uc[...] = Ys[ns]
         t = t_stop if abs(t + dt - t_stop) <= 1e-12 * max(1.0, t_stop) else t + dt
@@ -249,26 +260,27 @@ def _advance(
         nrhs += ns
         inflow_integral += inflow
         # callbacks.admissibility_check, BalanceCallback, SteadyStateCallback
-        finite = True
+        nan = 0.0  # NaN if any value is NaN or infinite (0 * inf is NaN)
         mlo = np.inf
         mhi = -np.inf
         msum = 0.0
         dsum = 0.0
-        for jz in range(nz):
-            for ix in range(nx):
-                a = 0.0
-                d = 0.0
-                for b in range(nb):
-                    v = Uc[jz, ix, b]
-                    if not np.isfinite(v):
-                        finite = False
-                    a += v * tabs[0][b]
-                    d += (v - Uold[jz, ix, b]) * tabs[0][b]
-                mlo = min(mlo, a)
-                mhi = max(mhi, a)
-                msum += a
-                dsum += abs(d)
-        if not finite or mlo < adm_lo or mhi > adm_hi:
+        mean = tabs[0]
+        uc = Uc.reshape((nz * nx, nb))
+        uo = Uold.reshape((nz * nx, nb))
+        for e in range(nz * nx):
+            a = 0.0
+            d = 0.0
+            for b in range(nb):
+                v = uc[e, b]
+                nan += 0.0 * v
+                a += v * mean[b]
+                d += (v - uo[e, b]) * mean[b]
+            mlo = min(mlo, a)
+            mhi = max(mhi, a)
+            msum += a
+            dsum += abs(d)
+        if not np.isfinite(nan) or mlo < adm_lo or mhi > adm_hi:
             code = 4
             break
         mass = msum * measure
