@@ -565,6 +565,25 @@ def section_speed_table(d: dict) -> list[str]:
     ]
 
 
+def section_stepper_table(d: dict) -> list[str]:
+    """docs/performance.md, Section speed: the Python loop against the compiled one."""
+    return [
+        f"| {r['p']} | {r['mesh']} | {r['limiter']} | {r['integrator']} | "
+        f"{r['python_cpu']:.3g} | {r['compiled_cpu']:.3g} | {r['speedup']:.2f}x | {r['steps']} | "
+        f"{r['final_time']:.2f} | {r['python_l1']:.3e} | {r['compiled_l1']:.3e} | "
+        f"{r['max_difference']:.1e} |"
+        for r in d["rows"]
+    ]
+
+
+def section_stepper_crossings_table(d: dict) -> list[str]:
+    """docs/performance.md, Section speed: CPU s at L1 = 1e-2 of both loops."""
+    return [
+        f"| {c['p']} | {c['stepper']} | {c['cpu']:.3g} | {c['speedup']:.2f}x |"
+        for c in d["crossings_1e-2"]
+    ]
+
+
 # (document, results files, row builder): every row the builder makes must be in the document
 def adaptive_march_table(d: dict) -> list[str]:
     """docs/steady.md's table of the adapted psi march against uniform and graded psi meshes."""
@@ -637,6 +656,8 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/performance.md", ("section_speed_limiters.json",), section_limiters_table),
     ("docs/performance.md", ("section_speed.json",), section_speed_table),
     ("docs/performance.md", ("section_speed_limiters.json",), section_lean_table),
+    ("docs/performance.md", ("section_speed_stepper.json",), section_stepper_table),
+    ("docs/performance.md", ("section_speed_stepper.json",), section_stepper_crossings_table),
     (
         "docs/dpm.md",
         (
@@ -703,6 +724,7 @@ AM = "adaptive_march.json"
 
 SPEED = "section_speed.json"
 LIMS = "section_speed_limiters.json"
+STEPPER = "section_speed_stepper.json"
 
 
 def _xing(p: int, limiter: str, integrator: str, key: str = "cpu") -> Callable[[dict], float]:
@@ -1261,6 +1283,36 @@ CLAIMS: list[Claim] = [
         V(SPEED, "machine.load_average[0]", "{:.0f}"),
     ),
     C(PERF, "within each of {} rounds", V(SPEED, "rounds", "{}")),
+    C(
+        PERF,
+        "alternating the two loops within each of {} rounds (load average {} at the end of the run",
+        V(STEPPER, "rounds", "{}"),
+        V(STEPPER, "machine.load_average[0]", "{:.0f}"),
+    ),
+    C(
+        PERF,
+        "with the one-point faces of `section_lean` at p = 0) gained {}x at p = 0 and {}x at p = 1",
+        V(STEPPER, "crossings_1e-2[p=0,stepper=compiled].speedup", "{:.1f}"),
+        V(STEPPER, "crossings_1e-2[p=1,stepper=compiled].speedup", "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "the compiled p = 0 route needs about {} s to L1 = 1e-2, {} times the peer's {} s",
+        V(STEPPER, "crossings_1e-2[p=0,stepper=compiled].cpu", "{:.2f}"),
+        V(
+            (STEPPER, WP),
+            lambda ds: (
+                next(
+                    c["cpu"]
+                    for c in ds[0]["crossings_1e-2"]
+                    if (c["p"], c["stepper"]) == (0, "compiled")
+                )
+                / _cx("xz", "pointwise", "peer", "1e-02")(ds[1])
+            ),
+            "{:.1f}",
+        ),
+        V(WP, _cx("xz", "pointwise", "peer", "1e-02"), "{:.2f}"),
+    ),
     C(PERF, "section_speed_limiters.json`, {} alternating calls", V(LIMS, "repeats", "{}")),
     C(
         PERF,
