@@ -12,9 +12,10 @@ every step what the per-step callbacks check: the steady residual of
 ``callbacks.SteadyStateCallback``, the species-1 balance of ``callbacks.BalanceCallback`` and
 the admissibility test of ``callbacks.admissibility_check`` (finite values, means in range).
 It returns to Python only at a callback time (an output time, ``t_end``), when one of those
-tests fires, or after ``chunk`` steps (so that progress is reported and an interrupt is seen
-between chunks); there the Python callbacks see the state and the step before it, exactly
-as after a step of ``timestepping._loop``, and make the decisions (save, stop, raise).  The
+tests fires, or after ``chunk`` steps or about :data:`CHUNK_SECONDS` (so that progress is
+reported and an interrupt is seen between chunks); there the Python callbacks see the state
+and the step before it, exactly as after a step of ``timestepping._loop``, and make the
+decisions (save, stop, raise).  The
 step sizes follow ``_loop``'s rules (land on callback times, no sliver before them), so a run
 takes the same steps and gives the same solution to round-off (``tests/test_section_stepper.py``
 compares whole runs).
@@ -61,6 +62,10 @@ _NONE, _BOUNDS, _VENKAT, _FUSED = 0, 1, 2, 3
 RETURN_CODES = ("chunk", "time", "steady", "balance", "admissible", "end")
 
 _FM = {"reassoc", "contract"}
+
+#: Wall seconds a chunk of steps should take at most (after the first chunk): the loop sees an
+#: interrupt, and reports progress, between chunks.
+CHUNK_SECONDS = 0.5
 
 
 def unsupported(semi, limiter: str, scheme: str, dt: str = "global") -> str:
@@ -418,7 +423,9 @@ def integrate_section(
     The callbacks see the state after the last step of every chunk (and the state before it):
     at every callback time, after a step where the steady residual of a
     :class:`SteadyStateCallback` among them falls below its tolerance, or the balance of a
-    :class:`BalanceCallback` opens, or ``admissible`` could fail, and after ``chunk`` steps.
+    :class:`BalanceCallback` opens, or ``admissible`` could fail, and after ``chunk`` steps
+    (fewer, from the second chunk on, where steps are slow: about :data:`CHUNK_SECONDS` of wall
+    time per chunk).  How the steps are cut into chunks changes no result.
 
     ``lean``: at p = 0, the right-hand side of ``section_lean.lean_section`` (one Gauss point
     per face) where that integrates the face fluxes exactly; the same fluxes to round-off, 1.4
@@ -433,7 +440,7 @@ def integrate_section(
         if isinstance(cb, BalanceCallback):
             balance = (cb.mass0, cb.inflow_before, cb.tol)
     state = State(U=U0.copy(), t=t0)
-    state.wall_start = time.perf_counter()
+    n = chunk
     try:
         for cb in callbacks:
             cb.initialize(state)
@@ -441,7 +448,11 @@ def integrate_section(
             while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
                 interrupt.check()
                 t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
-                U_old, _ = stepper.advance(state, t_stop, t_end, dt_max, chunk, steady_tol, balance)
+                w0, s0 = time.perf_counter(), state.step
+                U_old, _ = stepper.advance(state, t_stop, t_end, dt_max, n, steady_tol, balance)
+                # about CHUNK_SECONDS per chunk (an interrupt waits for the chunk's end)
+                per_step = (time.perf_counter() - w0) / max(state.step - s0, 1)
+                n = max(1, min(chunk, int(CHUNK_SECONDS / max(per_step, 1e-9))))
                 if admissible is not None:
                     msg = admissible(state.U)
                     if msg:
