@@ -28,9 +28,11 @@ blending, the global step, the Shu-Osher schemes of ``timestepping`` (not the 2N
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -305,6 +307,7 @@ def _advance(
 
 
 _COMPILED: dict[tuple[str, str], object] = {}
+_KERNELS_DIGEST = hashlib.sha1(Path(kernels.__file__).read_bytes()).hexdigest()[:10]
 
 
 def _compiled(fk: kernels.FluxKernels, pick: str):
@@ -321,7 +324,8 @@ def _compiled(fk: kernels.FluxKernels, pick: str):
             _kf=getattr(kernels.venkat_bounds_2d_kernel, pick),
         )
         inline = {"fastmath": _FM, "inline": "always"}
-        suffix = f"{fk.tag}_{pick}"
+        # numba's disk cache checks this file only: the kernels' source is part of the name
+        suffix = f"{fk.tag}_{_KERNELS_DIGEST}_{pick}"
         g["_rhs"] = numba.njit(**inline)(kernels._copy(_rhs, g, suffix))
         g["_limit"] = numba.njit(**inline)(kernels._copy(_limit, g, suffix))
         _COMPILED[key] = numba.njit(fastmath=_FM, cache=True)(kernels._copy(_advance, g, suffix))
