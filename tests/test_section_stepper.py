@@ -156,3 +156,18 @@ def test_p0_takes_one_face_point_where_exact():
     )
     assert lean.lean and not full.lean
     assert lean.fargs[0].shape[1] == 1 and full.fargs[0].shape[1] == 2  # face points
+
+
+@pytest.mark.parametrize("limiter", ["none", "venkat"])
+def test_unstable_step_stops_at_the_same_step(limiter):
+    """Above the stable step the compiled loop stops where the Python loop does (its checks of
+    admissibility and balance fire inside the chunk; the Python callbacks raise the error)."""
+    from dgseg.dg.timestepping import SolverDiverged
+
+    msgs = []
+    for stepper in ("python", "compiled"):
+        case = _case(stepper, solver__order=1, solver__limiter=limiter, solver__cfl=6.0)
+        with pytest.raises(SolverDiverged) as err:
+            dgseg.run(case, write=False, quiet=True)
+        msgs.append(str(err.value))
+    assert msgs[0] == msgs[1]
