@@ -34,6 +34,7 @@ from ..dg.callbacks import (
 )
 from ..dg.diffusion import diffusion_operator, explicit_rhs, integrate_imex
 from ..dg.fields import initial_adapted, mass, output_mesh, phi_range, project_initial
+from ..dg.section_stepper import integrate_section
 from ..dg.timestepping import (
     AlignedLocalStep,
     Callback,
@@ -215,6 +216,11 @@ def run_transient(
                 steady_tol=case.time.steady_tol, mass0=mass0, inflow_before=inflow_before,
                 balance_tol=balance.tol, adapt_every=case.adapt.every if adaptive else 0,
                 adapt_dt=dt,
+            )  # fmt: skip
+        elif case.solver.stepper == "compiled":  # the steps in numba (dg/section_stepper.py)
+            final = integrate_section(
+                semi, case.solver.limiter, U0, t0, case.time.end, dt, case.solver.integrator,
+                callbacks, admissible, venkat_K=case.solver.venkat_K,
             )  # fmt: skip
         else:
             final = integrate(
