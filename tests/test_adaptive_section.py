@@ -362,3 +362,23 @@ def test_numba_slope_limiters_are_the_numpy_reference(kind, p):
     nb = b._slope_limit(V, kind, 0.5, 5.0)
     assert na == nb > 0
     np.testing.assert_allclose(U, V, rtol=0, atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fused_limiter_is_venkat_then_bounds(seed):
+    """``venkat_fused`` on the tree (one pass, p = 1) equals ``venkat`` then ``bounds`` to
+    round-off, counts the same elements, keeps every mean and lands in [0, 1]."""
+    tree = random_tree(5, 4, 3, seed + 11)
+    a = AdaptiveSection2D(tables_2d(1), 5, 4, 1.4, 3, FLUX, VEL, phi_in, S=1.5, tree=tree)
+    rng = np.random.default_rng(seed)
+    U = 0.5 + 1.4 * (rng.random(a.shape) - 0.5)  # slopes to limit and values out of [0, 1]
+    V = U.copy()
+    nf = a.limiter("venkat_fused", venkat_K=5.0)(U)
+    nv = a.limiter("venkat", venkat_K=5.0)(V)
+    assert nf == nv > 0
+    np.testing.assert_allclose(U, V, rtol=0, atol=1e-14)
+    t = a.tables
+    np.testing.assert_allclose(U @ t.mean, V @ t.mean, rtol=0, atol=1e-15)
+    inside = (U @ t.mean >= 0.0) & (U @ t.mean <= 1.0)  # the others go to their mean's side
+    vals = U[inside] @ t.Vc.T
+    assert vals.min() >= -1e-15 and vals.max() <= 1 + 1e-15

@@ -203,3 +203,84 @@ def slope_limit_tree(
             lz = sz[e] * lin_z[b]
             U[e, b] = mp + ax * lx + az * lz + theta * (U[e, b] - mp - lx - lz)
     return count
+
+
+@numba.njit(cache=True, fastmath=K._FM)
+def venkat_bounds_tree(
+    U, mean, slope_x, slope_z, one, lin_x, lin_z, lo, hi, axis, west, gm, has_gm, hx, hz,
+    c, m, sx, sz, fx, fz,
+):  # fmt: skip
+    """The smooth slope limiter of :func:`slope_limit_tree` and the Zhang-Shu bounds into
+    [0, 1] in one pass (``solver.limiter = "venkat_fused"`` on the tree), for a basis whose
+    coefficients bound the element's values (p = 1: the vertex hats), in place; count of the
+    elements changed by either, as ``venkat`` then ``bounds`` count them.
+
+    Equal to the two limiters to round-off, not bit for bit, for the reasons of
+    ``kernels.venkat_bounds_2d_kernel`` (the same fusion on the uniform section): an element
+    whose factors are both 1 is not rewritten, the bounds step uses the mean of before the slope
+    limiter (which keeps it), and the range of an element at the check points is that of its
+    coefficients (every check point a convex combination of them, the vertices check points).
+    """
+    n, nb = U.shape
+    for e in range(n):
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for b in range(nb):
+            a0 += U[e, b] * mean[b]
+            a1 += U[e, b] * slope_x[b]
+            a2 += U[e, b] * slope_z[b]
+        m[e], sx[e], sz[e] = a0, a1, a2
+        fx[e] = 1.0
+        fz[e] = 1.0
+    for f in range(lo.shape[0]):
+        i, j = lo[f], hi[f]
+        d = m[j] - m[i]
+        if axis[f] == 0:
+            fx[i] = min(fx[i], _bound(sx[i], d, hx[i], True, c))
+            fx[j] = min(fx[j], _bound(sx[j], d, hx[j], True, c))
+        else:
+            fz[i] = min(fz[i], _bound(sz[i], d, hz[i], True, c))
+            fz[j] = min(fz[j], _bound(sz[j], d, hz[j], True, c))
+    if has_gm:
+        for k in range(west.shape[0]):
+            e = west[k]
+            fx[e] = min(fx[e], _bound(sx[e], m[e] - gm[k], hx[e], True, c))
+    count = 0
+    w = np.empty(nb)
+    for e in range(n):
+        ax = min(fx[e], 1.0)
+        az = min(fz[e], 1.0)
+        theta = min(ax, az)
+        changed = theta < 1.0
+        me = m[e]
+        for b in range(nb):
+            w[b] = U[e, b]
+        if changed:
+            for b in range(nb):
+                mp = me * one[b]
+                lx = sx[e] * lin_x[b]
+                lz = sz[e] * lin_z[b]
+                w[b] = mp + ax * lx + az * lz + theta * (w[b] - mp - lx - lz)
+            count += 1
+        vmin = w[0]
+        vmax = w[0]
+        for b in range(1, nb):
+            vmin = min(vmin, w[b])
+            vmax = max(vmax, w[b])
+        if vmin < 0.0 or vmax > 1.0:  # NaN compares False: it survives, as in the reference
+            mc = min(max(me, 0.0), 1.0)
+            th_hi = (1.0 - mc) / (vmax - mc) if vmax > 1.0 else 1.0
+            th_lo = mc / (mc - vmin) if vmin < 0.0 else 1.0
+            tb = min(max(min(th_hi, th_lo), 0.0), 1.0)
+            if not np.isfinite(tb):
+                tb = 0.0
+            for b in range(nb):
+                mp = me * one[b]  # keep the mean: mass is conserved exactly
+                w[b] = mp + tb * (w[b] - mp)
+            changed = True
+            count += 1
+        if changed:
+            for b in range(nb):
+                U[e, b] = w[b]
+    return count

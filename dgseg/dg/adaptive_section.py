@@ -67,8 +67,8 @@ from .adapt import (
     may_change,
     uniform_tree,
 )
-from .adaptive_kernels import section_tree_kernel, slope_limit_tree
-from .limiters import LIMITERS, bounds_limiter
+from .adaptive_kernels import section_tree_kernel, slope_limit_tree, venkat_bounds_tree
+from .limiters import LIMITERS, _convex_check_points, _kernel_tables, bounds_limiter
 from .riemann import godunov_flux, upwind_flux
 from .semidiscretisation import Boundaries, _at_points, _S_sup
 from .tables import Tables2D, _quad_element, cfl_coefficient, eval_basis, gauss
@@ -125,6 +125,7 @@ class AdaptiveSection2D:
     backend: str | None = None  # "numba" (adaptive_kernels) or "numpy"; None: kernels default
     D: float = field(default=0.0, init=False)  # no diffusion on adapted meshes (case.py)
     elements_max: int = field(default=0, init=False)
+    band: int = field(default=1, init=False)  # marks_from_indicator_2d: refined neighbours
 
     def __post_init__(self) -> None:
         if (self.phi_in is None) == (self.boundaries is None):
@@ -139,6 +140,7 @@ class AdaptiveSection2D:
         self._kernel = section_tree_kernel(self.flux) if self.backend == "numba" else None
         self.ax = self.velocity.u_max
         self.az = _S_sup(self.S, self.S_of_z) * self.flux.max_abs_dF
+        self._scratch = None  # the fused limiter's per-element scratch (5, n)
         self._blocked = (None, None)  # (tree, sibling groups found unmergeable on it)
         self._T = side_tables(t)
         self._Tflat = np.ascontiguousarray(self._T.reshape(-1, t.nb))  # (12 nf, nb)
@@ -398,8 +400,17 @@ class AdaptiveSection2D:
     ) -> Callable[[Array], int]:
         """The stage limiter on the current mesh (module docstring): ``kind`` then bounds."""
         if kind not in LIMITERS or kind == "subcell":
-            raise ValueError(f"limiter must be one of none, bounds, tvb, venkat, not {kind!r}")
+            allowed = "none, bounds, tvb, venkat, venkat_fused"
+            raise ValueError(f"limiter must be one of {allowed}, not {kind!r}")
         t = self.tables
+        if kind == "venkat_fused":
+            if t.p == 0:
+                return lambda U: 0  # (bounds_limiter leaves p = 0 alone too)
+            if "convex" not in (k := _kernel_tables(t)):
+                k["convex"] = _convex_check_points(t)
+            if k["convex"] and self._kernel is not None:
+                return lambda U: self._venkat_bounds(U, venkat_K)
+            kind = "venkat"  # p >= 2 or numpy: the two passes (limiters.venkat_bounds_limiter_2d)
 
         def limit(U: Array) -> int:
             n = 0
@@ -410,6 +421,26 @@ class AdaptiveSection2D:
             return n
 
         return limit
+
+    def _venkat_bounds(self, U: Array, K: float) -> int:
+        """``venkat`` then ``bounds`` in one pass (``adaptive_kernels.venkat_bounds_tree``,
+        p = 1 on the numba backend; equal to the two passes to round-off)."""
+        if not (U.flags.c_contiguous and U.dtype == np.float64):
+            n = self._slope_limit(U, "venkat", 0.0, K)
+            return n + bounds_limiter(U, self.tables)
+        t = self.tables
+        gm = self.inflow_means()
+        scratch = self._scratch
+        if scratch is None or scratch.shape[1] != self.n:
+            scratch = self._scratch = np.empty((5, self.n))
+        return int(
+            venkat_bounds_tree(
+                U, t.mean, t.slope_x, t.slope_z, t.one, t.lin_x, t.lin_z,
+                self._lo, self._hi, self._axis, self._west,
+                np.zeros(1) if gm is None else np.ascontiguousarray(gm), gm is not None,
+                self.hx, self.hz, K, *scratch,
+            )
+        )  # fmt: skip
 
     def _slope_limit(self, U: Array, kind: str, M: float, K: float) -> int:
         """TVB minmod or Venkatakrishnan's bound per direction against every face neighbour."""
