@@ -49,6 +49,7 @@ elements, and coarsens below ``coarsen`` away from them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -256,6 +257,21 @@ class AdaptiveSection2D:
         hx, hz = self.h_min
         rate = self.ax / hx + self.az / hz
         return np.inf if rate == 0.0 else cfl_coefficient(self.tables.p) / rate
+
+    def band_for(self, scale: float, every: int) -> int:
+        """The band of refined neighbours (``marks_from_indicator_2d``) for adaptations every
+        ``every`` steps of ``scale`` times :meth:`stable_dt`: the number of the smallest
+        elements a wave can cross between two adaptations, ``every dt max(u / hx_min,
+        |S F'| / hz_min)``, rounded up, at least 1.  So a shock marked at an adaptation is still
+        inside the band at the next (the band's elements are refined one level per adaptation,
+        and a shock that stays reaches the finest level there); with ``every = 2`` and ssprk3 at
+        p >= 1 it is 1, the band the section always had."""
+        hx, hz = self.h_min
+        rx, rz = self.ax / hx, self.az / hz
+        if rx + rz == 0.0:
+            return 1
+        cross = every * scale * cfl_coefficient(self.tables.p) * max(rx, rz) / (rx + rz)
+        return max(1, math.ceil(cross * (1.0 - 1e-12)))
 
     def adapt(self, marks: Array, U: Array) -> Array:
         """Refine/coarsen by ``marks`` (one per element), switch to the new mesh and return the
@@ -602,12 +618,17 @@ INDICATORS_2D: dict[str, Callable[[AdaptiveSection2D, Array], Array]] = {
 def marks_from_indicator_2d(
     semi: AdaptiveSection2D, values: Array, refine: float, coarsen: float
 ) -> Array:
-    """+1 above ``refine`` and at the face neighbours of such elements, -1 below ``coarsen``
-    away from them."""
+    """+1 above ``refine`` and in a band of ``semi.band`` face neighbours around such elements
+    (1: the face neighbours; :meth:`AdaptiveSection2D.band_for` widens it to what a wave can
+    cross between adaptations), -1 below ``coarsen`` away from them."""
     up = values > refine
-    near = up.copy()
-    near[semi._lo[up[semi._hi]]] = True
-    near[semi._hi[up[semi._lo]]] = True
+    near = up
+    lo, hi = semi._lo, semi._hi
+    for _ in range(max(int(semi.band), 1)):
+        grow = near.copy()
+        grow[lo[near[hi]]] = True
+        grow[hi[near[lo]]] = True
+        near = grow
     marks = np.zeros(values.size, dtype=np.int64)
     marks[near] = 1
     marks[(values < coarsen) & ~near] = -1

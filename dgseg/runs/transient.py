@@ -87,6 +87,9 @@ def run_transient(
     semi = build_semidiscretisation(case)
     interrupt.check()  # set-up can take a while (tables, kernels): stop before the first write
     adaptive = isinstance(semi, AdaptiveColumn1D | AdaptiveSection2D)
+    if isinstance(semi, AdaptiveSection2D):  # refined neighbours: what a wave crosses meanwhile
+        sf = case.solver.cfl * step_factor(case.solver.integrator, semi.tables.p)
+        semi.band = semi.band_for(sf, case.adapt.every)
     if adaptive:
         marks = adapt_marks(case)
         U0 = initial_adapted(semi, initial_profile(case), marks)
