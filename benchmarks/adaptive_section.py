@@ -21,6 +21,20 @@ in the same run; its ``l1_error`` is the same 6 x 6 midpoint L1 as dgseg's (its 
 constant), its ``cpu_seconds`` the CPU time of its time loop only (setup and build excluded).
 Skipped with ``--no-peer`` or without clawpack.
 
+The cheaper configurations (``fast``, same problem, medians of ``repeats`` runs, alternating):
+
+* ``p1_fast``: p = 1, ``solver.limiter = "venkat_fused"`` (venkat and bounds in one pass on the
+  tree) and ``solver.integrator = "ssprk3_2"`` (a 1.43x longer step of two stages), adapted
+  every ``EVERY`` steps, at ``FAST_P1_LEVELS``;
+* ``p0``: p = 0 (one unknown per element, as the peer's cells), ``bounds`` (a no-op at p = 0),
+  ``ssprk10_2`` (the 9x longer step of ten stages), adapted every ``P0_EVERY`` steps, at
+  ``P0_LEVELS``.
+
+Both use the band of refined neighbours of ``AdaptiveSection2D.band_for`` (the smallest elements
+a wave can cross between adaptations), as every adaptive run here does.  Each is compared with
+the cheapest peer grid of ``PEER_MESHES`` (and ``PEER_FINE``, run once, for the errors below
+the 320 x 160 grid's) that reaches its error.
+
 Writes ``benchmarks/results/adaptive_section.json``.
 """
 
@@ -41,10 +55,19 @@ from dgseg.problems import section_case
 NX, NZ = 10, 5
 EVERY = 16
 PEER_MESHES = [(40, 20), (80, 40), (160, 80), (320, 160)]
+PEER_FINE = (640, 320)
+FAST_P1_LEVELS = (3, 4, 5)
+P0_LEVELS = (4, 5, 6)
+P0_EVERY = 2
+FAST = {
+    "p1_fast": dict(solver__limiter="venkat_fused", solver__integrator="ssprk3_2"),
+    "p0": dict(solver__order=0, solver__limiter="bounds", solver__integrator="ssprk10_2"),
+}
 
 
-def case(levels: int, nx: int = NX, nz: int = NZ, every: int | None = None) -> dgseg.Case:
-    """The benchmark problem (module docstring) on nx x nz coarse elements with ``levels``."""
+def case(levels: int, nx: int = NX, nz: int = NZ, every: int | None = None, **extra) -> dgseg.Case:
+    """The benchmark problem (module docstring) on nx x nz coarse elements with ``levels``
+    (``extra``: more case changes, ``FAST``)."""
     changes = dict(
         flow__alpha=0.5,
         mesh__nx=nx,
@@ -60,7 +83,7 @@ def case(levels: int, nx: int = NX, nz: int = NZ, every: int | None = None) -> d
         changes["mesh__levels"] = levels
     if every is not None:
         changes["adapt__every"] = every
-    return section_case(**changes)
+    return section_case(**(changes | extra))
 
 
 def run_peer(nx: int, nz: int) -> dict:
@@ -159,6 +182,29 @@ def main() -> None:
             f"{uni['l1_error']:.3e} in {uni['cpu_seconds']:.2f} s CPU ({uni['steps']} steps)",
             flush=True,
         )
+    fast = {}
+    if not args.quick:
+        measure(case(1, every=EVERY, **FAST["p1_fast"]))  # compile
+        measure(case(1, every=P0_EVERY, **FAST["p0"]))
+        for name, levels, every in (
+            ("p1_fast", FAST_P1_LEVELS, EVERY),
+            ("p0", P0_LEVELS, P0_EVERY),
+        ):
+            fast[name] = {"every": every, "changes": FAST[name], "rows": []}
+            for L in levels:
+                n = 1 if L == levels[-1] else repeats  # the finest: one run (minutes)
+                cpu, s = [], None
+                for _ in range(n):
+                    c, s = measure(case(L, every=every, **FAST[name]))
+                    cpu.append(c)
+                r = {"levels": L, **row(s, cpu)}
+                fast[name]["rows"].append(r)
+                print(
+                    f"{name} L = {L}: L1 {r['l1_error']:.3e} in {r['cpu_seconds']:.2f} s CPU "
+                    f"({r['elements_final']} elements, max {r['elements_max']}, {r['steps']} "
+                    f"steps)",
+                    flush=True,
+                )
     peer = []
     if not (args.quick or args.no_peer):
         try:
@@ -173,6 +219,27 @@ def main() -> None:
                     f"peer {nx} x {nz}: L1 {r['l1_error']:.3e} in {r['cpu_seconds']:.2f} s CPU",
                     flush=True,
                 )
+            need = min([r["l1_error"] for f in fast.values() for r in f["rows"]] + [np.inf])
+            if need < min(r["l1_error"] for r in peer) / 1.02:  # finer than the peer's grids
+                r = run_peer(*PEER_FINE)
+                peer.append(r)
+                print(
+                    f"peer {PEER_FINE[0]} x {PEER_FINE[1]}: L1 {r['l1_error']:.3e} in "
+                    f"{r['cpu_seconds']:.2f} s CPU",
+                    flush=True,
+                )
+            for f in fast.values():
+                for r in f["rows"]:
+                    best = cheapest_peer(peer, 1.02 * r["l1_error"])
+                    r["peer_same_error"] = best
+                    if best is not None:
+                        r["speedup_vs_peer"] = best["cpu_seconds"] / r["cpu_seconds"]
+                        print(
+                            f"L = {r['levels']} {r['steps']} steps: peer {best['mesh'][0]} x "
+                            f"{best['mesh'][1]} in {best['cpu_seconds']:.2f} s: "
+                            f"{r['speedup_vs_peer']:.2f}x",
+                            flush=True,
+                        )
             for r in rows:
                 best = cheapest_peer(peer, 1.02 * r["adaptive_every"]["l1_error"])
                 r["peer_same_error"] = best
@@ -183,7 +250,14 @@ def main() -> None:
                         f"it in {best['cpu_seconds']:.2f} s: {r['speedup_vs_peer']:.1f}x",
                         flush=True,
                     )
-    out = {"coarse_mesh": [NX, NZ], "every": EVERY, "rows": rows, "peer": peer, **_common.record()}
+    out = {
+        "coarse_mesh": [NX, NZ],
+        "every": EVERY,
+        "rows": rows,
+        "fast": fast,
+        "peer": peer,
+        **_common.record(),
+    }
     name = "adaptive_section_quick.json" if args.quick else "adaptive_section.json"
     path = _common.RESULTS / name
     path.write_text(json.dumps(out, indent=2) + "\n")
