@@ -513,6 +513,27 @@ def adaptive_section_table(d: dict) -> list[str]:
     return out
 
 
+def adaptive_section_fast_table(d: dict) -> list[str]:
+    """docs/numerics.md's table of the cheaper adaptive-section configurations and the peer."""
+    label = {"p1_fast": "p = 1, venkat_fused, ssprk3_2", "p0": "p = 0, ssprk10_2"}
+    out = []
+    for name, f in d["fast"].items():
+        for r in f["rows"]:
+            pe = r.get("peer_same_error")
+            peer = (
+                f"{pe['mesh'][0]} x {pe['mesh'][1]}: {pe['cpu_seconds']:.2f} s "
+                f"| {r['speedup_vs_peer']:.2f}x"
+                if pe
+                else "none | -"
+            )
+            out.append(
+                f"| {label[name]}, every {f['every']} | {r['levels']} | {r['l1_error']:.3e} "
+                f"| {r['cpu_seconds']:.2f} s | {r['steps']} "
+                f"| {r['elements_final']} ({r['elements_max']}) | {peer} |"
+            )
+    return out
+
+
 def adaptive_section_peer_table(d: dict) -> list[str]:
     """docs/numerics.md's table of the FV peer on the section of the adaptive benchmark."""
     return [
@@ -763,6 +784,7 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/performance.md", ("column_speed.json",), column_adaptive_table),
     ("docs/performance.md", ("column_speed.json",), column_lts_table),
     ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_peer_table),
+    ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_fast_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
