@@ -1484,6 +1484,52 @@ CLAIMS: list[Claim] = [
     ),
     C(
         "docs/numerics.md",
+        "configurations pass the peer below L1 4e-3 ({}x with p = 1 at L = {}, {}x with p = 0 at\n"
+        "L = {}, against the peer's {} x {}), not by 3x",
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p1_fast"]["rows"][-1]["speedup_vs_peer"],
+            "{:.2f}",
+        ),
+        V("adaptive_section.json", lambda d: d["fast"]["p1_fast"]["rows"][-1]["levels"], "{}"),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p0"]["rows"][-1]["speedup_vs_peer"],
+            "{:.2f}",
+        ),
+        V("adaptive_section.json", lambda d: d["fast"]["p0"]["rows"][-1]["levels"], "{}"),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p0"]["rows"][-1]["peer_same_error"]["mesh"][0],
+            "{}",
+        ),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p0"]["rows"][-1]["peer_same_error"]["mesh"][1],
+            "{}",
+        ),
+    ),
+    C(
+        "docs/numerics.md",
+        "peaks early in the transient (at p = 1 on L = {} {} against {} at the end, at p = 0 on\n"
+        "L = {} {} against {})",
+        V("adaptive_section.json", lambda d: d["fast"]["p1_fast"]["rows"][-1]["levels"], "{}"),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p1_fast"]["rows"][-1]["elements_max"],
+            "{}",
+        ),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p1_fast"]["rows"][-1]["elements_final"],
+            "{}",
+        ),
+        V("adaptive_section.json", lambda d: d["fast"]["p0"]["rows"][-1]["levels"], "{}"),
+        V("adaptive_section.json", lambda d: d["fast"]["p0"]["rows"][-1]["elements_max"], "{}"),
+        V("adaptive_section.json", lambda d: d["fast"]["p0"]["rows"][-1]["elements_final"], "{}"),
+    ),
+    C(
+        "docs/numerics.md",
         "is not met: at L = {} (L1 {}) the cheapest peer grid with that error is\n"
         "{} x {}, and the run adapted every {} steps takes {} times its CPU time. On one grid\n"
         "the peer's run is about {} times cheaper than dgseg's uniform p = 1 run",
