@@ -513,6 +513,27 @@ def adaptive_section_table(d: dict) -> list[str]:
     return out
 
 
+def adaptive_section_fast_table(d: dict) -> list[str]:
+    """docs/numerics.md's table of the cheaper adaptive-section configurations and the peer."""
+    label = {"p1_fast": "p = 1, venkat_fused, ssprk3_2", "p0": "p = 0, ssprk10_2"}
+    out = []
+    for name, f in d["fast"].items():
+        for r in f["rows"]:
+            pe = r.get("peer_same_error")
+            peer = (
+                f"{pe['mesh'][0]} x {pe['mesh'][1]}: {pe['cpu_seconds']:.2f} s "
+                f"| {r['speedup_vs_peer']:.2f}x"
+                if pe
+                else "none | -"
+            )
+            out.append(
+                f"| {label[name]}, every {f['every']} | {r['levels']} | {r['l1_error']:.3e} "
+                f"| {r['cpu_seconds']:.2f} s | {r['steps']} "
+                f"| {r['elements_final']} ({r['elements_max']}) | {peer} |"
+            )
+    return out
+
+
 def adaptive_section_peer_table(d: dict) -> list[str]:
     """docs/numerics.md's table of the FV peer on the section of the adaptive benchmark."""
     return [
@@ -783,6 +804,7 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/performance.md", ("column_speed.json",), column_adaptive_table),
     ("docs/performance.md", ("column_speed.json",), column_lts_table),
     ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_peer_table),
+    ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_fast_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
     ("docs/numerics.md", ("subcell_compare.json",), subcell_table),
@@ -1482,6 +1504,52 @@ CLAIMS: list[Claim] = [
             "{:.1f}",
         ),
         V("adaptive_section.json", lambda d: d["rows"][-1]["levels"], "{}"),
+    ),
+    C(
+        "docs/numerics.md",
+        "configurations pass the peer below L1 4e-3 ({}x with p = 1 at L = {}, {}x with p = 0 at\n"
+        "L = {}, against the peer's {} x {}), not by 3x",
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p1_fast"]["rows"][-1]["speedup_vs_peer"],
+            "{:.2f}",
+        ),
+        V("adaptive_section.json", lambda d: d["fast"]["p1_fast"]["rows"][-1]["levels"], "{}"),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p0"]["rows"][-1]["speedup_vs_peer"],
+            "{:.2f}",
+        ),
+        V("adaptive_section.json", lambda d: d["fast"]["p0"]["rows"][-1]["levels"], "{}"),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p0"]["rows"][-1]["peer_same_error"]["mesh"][0],
+            "{}",
+        ),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p0"]["rows"][-1]["peer_same_error"]["mesh"][1],
+            "{}",
+        ),
+    ),
+    C(
+        "docs/numerics.md",
+        "peaks early in the transient (at p = 1 on L = {} {} against {} at the end, at p = 0 on\n"
+        "L = {} {} against {})",
+        V("adaptive_section.json", lambda d: d["fast"]["p1_fast"]["rows"][-1]["levels"], "{}"),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p1_fast"]["rows"][-1]["elements_max"],
+            "{}",
+        ),
+        V(
+            "adaptive_section.json",
+            lambda d: d["fast"]["p1_fast"]["rows"][-1]["elements_final"],
+            "{}",
+        ),
+        V("adaptive_section.json", lambda d: d["fast"]["p0"]["rows"][-1]["levels"], "{}"),
+        V("adaptive_section.json", lambda d: d["fast"]["p0"]["rows"][-1]["elements_max"], "{}"),
+        V("adaptive_section.json", lambda d: d["fast"]["p0"]["rows"][-1]["elements_final"], "{}"),
     ),
     C(
         "docs/numerics.md",

@@ -49,6 +49,7 @@ elements, and coarsens below ``coarsen`` away from them.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -67,8 +68,8 @@ from .adapt import (
     may_change,
     uniform_tree,
 )
-from .adaptive_kernels import section_tree_kernel, slope_limit_tree
-from .limiters import LIMITERS, bounds_limiter
+from .adaptive_kernels import section_tree_kernel, slope_limit_tree, venkat_bounds_tree
+from .limiters import LIMITERS, _convex_check_points, _kernel_tables, bounds_limiter
 from .riemann import godunov_flux, upwind_flux
 from .semidiscretisation import Boundaries, _at_points, _S_sup
 from .tables import Tables2D, _quad_element, cfl_coefficient, eval_basis, gauss
@@ -125,6 +126,7 @@ class AdaptiveSection2D:
     backend: str | None = None  # "numba" (adaptive_kernels) or "numpy"; None: kernels default
     D: float = field(default=0.0, init=False)  # no diffusion on adapted meshes (case.py)
     elements_max: int = field(default=0, init=False)
+    band: int = field(default=1, init=False)  # marks_from_indicator_2d: refined neighbours
 
     def __post_init__(self) -> None:
         if (self.phi_in is None) == (self.boundaries is None):
@@ -139,6 +141,7 @@ class AdaptiveSection2D:
         self._kernel = section_tree_kernel(self.flux) if self.backend == "numba" else None
         self.ax = self.velocity.u_max
         self.az = _S_sup(self.S, self.S_of_z) * self.flux.max_abs_dF
+        self._scratch = None  # the fused limiter's per-element scratch (5, n)
         self._blocked = (None, None)  # (tree, sibling groups found unmergeable on it)
         self._T = side_tables(t)
         self._Tflat = np.ascontiguousarray(self._T.reshape(-1, t.nb))  # (12 nf, nb)
@@ -254,6 +257,21 @@ class AdaptiveSection2D:
         hx, hz = self.h_min
         rate = self.ax / hx + self.az / hz
         return np.inf if rate == 0.0 else cfl_coefficient(self.tables.p) / rate
+
+    def band_for(self, scale: float, every: int) -> int:
+        """The band of refined neighbours (``marks_from_indicator_2d``) for adaptations every
+        ``every`` steps of ``scale`` times :meth:`stable_dt`: the number of the smallest
+        elements a wave can cross between two adaptations, ``every dt max(u / hx_min,
+        |S F'| / hz_min)``, rounded up, at least 1.  So a shock marked at an adaptation is still
+        inside the band at the next (the band's elements are refined one level per adaptation,
+        and a shock that stays reaches the finest level there); with ``every = 2`` and ssprk3 at
+        p >= 1 it is 1, the band the section always had."""
+        hx, hz = self.h_min
+        rx, rz = self.ax / hx, self.az / hz
+        if rx + rz == 0.0:
+            return 1
+        cross = every * scale * cfl_coefficient(self.tables.p) * max(rx, rz) / (rx + rz)
+        return max(1, math.ceil(cross * (1.0 - 1e-12)))
 
     def adapt(self, marks: Array, U: Array) -> Array:
         """Refine/coarsen by ``marks`` (one per element), switch to the new mesh and return the
@@ -398,8 +416,17 @@ class AdaptiveSection2D:
     ) -> Callable[[Array], int]:
         """The stage limiter on the current mesh (module docstring): ``kind`` then bounds."""
         if kind not in LIMITERS or kind == "subcell":
-            raise ValueError(f"limiter must be one of none, bounds, tvb, venkat, not {kind!r}")
+            allowed = "none, bounds, tvb, venkat, venkat_fused"
+            raise ValueError(f"limiter must be one of {allowed}, not {kind!r}")
         t = self.tables
+        if kind == "venkat_fused":
+            if t.p == 0:
+                return lambda U: 0  # (bounds_limiter leaves p = 0 alone too)
+            if "convex" not in (k := _kernel_tables(t)):
+                k["convex"] = _convex_check_points(t)
+            if k["convex"] and self._kernel is not None:
+                return lambda U: self._venkat_bounds(U, venkat_K)
+            kind = "venkat"  # p >= 2 or numpy: the two passes (limiters.venkat_bounds_limiter_2d)
 
         def limit(U: Array) -> int:
             n = 0
@@ -410,6 +437,26 @@ class AdaptiveSection2D:
             return n
 
         return limit
+
+    def _venkat_bounds(self, U: Array, K: float) -> int:
+        """``venkat`` then ``bounds`` in one pass (``adaptive_kernels.venkat_bounds_tree``,
+        p = 1 on the numba backend; equal to the two passes to round-off)."""
+        if not (U.flags.c_contiguous and U.dtype == np.float64):
+            n = self._slope_limit(U, "venkat", 0.0, K)
+            return n + bounds_limiter(U, self.tables)
+        t = self.tables
+        gm = self.inflow_means()
+        scratch = self._scratch
+        if scratch is None or scratch.shape[1] != self.n:
+            scratch = self._scratch = np.empty((5, self.n))
+        return int(
+            venkat_bounds_tree(
+                U, t.mean, t.slope_x, t.slope_z, t.one, t.lin_x, t.lin_z,
+                self._lo, self._hi, self._axis, self._west,
+                np.zeros(1) if gm is None else np.ascontiguousarray(gm), gm is not None,
+                self.hx, self.hz, K, *scratch,
+            )
+        )  # fmt: skip
 
     def _slope_limit(self, U: Array, kind: str, M: float, K: float) -> int:
         """TVB minmod or Venkatakrishnan's bound per direction against every face neighbour."""
@@ -571,12 +618,17 @@ INDICATORS_2D: dict[str, Callable[[AdaptiveSection2D, Array], Array]] = {
 def marks_from_indicator_2d(
     semi: AdaptiveSection2D, values: Array, refine: float, coarsen: float
 ) -> Array:
-    """+1 above ``refine`` and at the face neighbours of such elements, -1 below ``coarsen``
-    away from them."""
+    """+1 above ``refine`` and in a band of ``semi.band`` face neighbours around such elements
+    (1: the face neighbours; :meth:`AdaptiveSection2D.band_for` widens it to what a wave can
+    cross between adaptations), -1 below ``coarsen`` away from them."""
     up = values > refine
-    near = up.copy()
-    near[semi._lo[up[semi._hi]]] = True
-    near[semi._hi[up[semi._lo]]] = True
+    near = up
+    lo, hi = semi._lo, semi._hi
+    for _ in range(max(int(semi.band), 1)):
+        grow = near.copy()
+        grow[lo[near[hi]]] = True
+        grow[hi[near[lo]]] = True
+        near = grow
     marks = np.zeros(values.size, dtype=np.int64)
     marks[near] = 1
     marks[(values < coarsen) & ~near] = -1
