@@ -67,8 +67,14 @@ def safe_every(p: int, buffer: int, cfl: float = 1.0) -> int:
     return max(1, int(math.floor(buffer / (cfl * cfl_coefficient(p)) + 1e-12)))
 
 
-def _marks(U, mean, row, ind_kind, refine, coarsen, buffer):
-    """``adaptive_column.marks_from_indicator(indicator(U))`` with a buffer of ``buffer``."""
+def _marks(U, mean, row, ind_kind, refine, coarsen, buffer, lv, nz, kink):
+    """``adaptive_column.marks_from_indicator(indicator(U))`` with a buffer of ``buffer``.
+
+    ``kink > 0`` adds the kink indicator (module docstring): an element is also refined where
+    ``h_j |s_+ - s_-|``, the change of the slope of the element means (divided differences
+    over the centre distances, exact zero on a linear profile whatever the level pattern)
+    exceeds ``kink``, and coarsened only where it is below ``kink / 4`` too.
+    """
     n, nb = U.shape
     m = np.empty(n)
     for j in range(n):
@@ -88,16 +94,29 @@ def _marks(U, mean, row, ind_kind, refine, coarsen, buffer):
             d = abs(m[j + 1] - m[j])
             val[j] = max(val[j], d)
             val[j + 1] = max(val[j + 1], d)
+    curv = np.zeros(n)
+    if kink > 0.0 and n > 2:
+        h = np.empty(n)
+        c = np.empty(n)
+        z = 0.0
+        for j in range(n):
+            h[j] = (1.0 / nz) / 2.0 ** lv[j]
+            c[j] = z + 0.5 * h[j]
+            z += h[j]
+        for j in range(1, n - 1):
+            sp = (m[j + 1] - m[j]) / (c[j + 1] - c[j])
+            sm = (m[j] - m[j - 1]) / (c[j] - c[j - 1])
+            curv[j] = h[j] * abs(sp - sm)
     near = np.zeros(n, dtype=np.bool_)
     for j in range(n):
-        if val[j] > refine:
+        if val[j] > refine or (kink > 0.0 and curv[j] > kink):
             for k in range(max(0, j - buffer), min(n, j + buffer + 1)):
                 near[k] = True
     marks = np.zeros(n, dtype=np.int64)
     for j in range(n):
         if near[j]:
             marks[j] = 1
-        elif val[j] < coarsen:
+        elif val[j] < coarsen and (kink <= 0.0 or curv[j] < 0.25 * kink):
             marks[j] = -1
     return marks
 
@@ -262,6 +281,7 @@ def _run(
     Vq, Bq, wqS, Thi, Tlo, params, Lhi, Llo, S, ext, Fext,
     kind, p, thr_c, thr_pow, Vc, mean, one, vcmax, slope, lin,
     every, ind_kind, row, refine, coarsen, buffer, R, P, mean_rows, lo_ok, hi_ok, max_steps,
+    kink,
 ):  # fmt: skip
     """Steps and adaptations from ``(U, t)`` up to ``t_stop``; new ``(U, lv, ix)`` and counters.
 
@@ -373,7 +393,7 @@ def _run(
             reason = 2
             break
         if every > 0 and int(np.rint(t / dt)) % every == 0:
-            marks = _marks(U, mean, row, ind_kind, refine, coarsen, buffer)
+            marks = _marks(U, mean, row, ind_kind, refine, coarsen, buffer, lv, nz, kink)
             nlv, nix, src, knd = _adapt_tree(lv, ix, marks, max_level)
             changed = nlv.size != lv.size
             if not changed:
@@ -451,6 +471,7 @@ def run_adaptive(
     buffer: int = 1,
     save_every: float | None = None,
     max_steps: int = 1 << 62,
+    kink: float = 0.0,
 ) -> AdaptiveRun:
     """Advance an adaptive column from ``(U0, t0)`` to ``t_end`` with the constant step ``dt``,
     adapting every ``every`` steps (counted from t = 0, as ``callbacks.AdaptCallback``) inside
@@ -503,7 +524,7 @@ def run_adaptive(
             kind, t.p, float(thr_c), thr_pow, k["Vc"], k["mean"], k["one"], k["vcmax"],
             k["slope"], k["lin"], int(every), INDICATOR_KINDS[indicator], row,
             float(refine), float(coarsen), int(buffer), R, P, mean_rows, lo_ok, hi_ok,
-            int(max_steps - out.steps),
+            int(max_steps - out.steps), float(kink),
         )  # fmt: skip
         out.U, out.t = U, tt
         out.steps += n

@@ -252,7 +252,7 @@ def _macro(U, lv, L, K, t, dt, h, Vq, Bq, wqS, Thi, Tlo, Lhi, Llo, params, ext, 
 
 def _run(U, lv, ix, nz, L, K, t, t_end, dt, Vq, Bq, wqS, Thi, Tlo, Lhi, Llo, params, ext, Fext,
          S, p, limit, Vc, mean, one, vcmax, tiny, ind_kind, row, refine, coarsen, buffer, R, P,
-         mean_rows, adapt):  # fmt: skip
+         mean_rows, adapt, kink):  # fmt: skip
     """Macro steps with adaptation between them, to ``t_end``; new (U, lv, ix) and counters."""
     macro = dt * 2.0**K
     steps = 0
@@ -285,7 +285,7 @@ def _run(U, lv, ix, nz, L, K, t, t_end, dt, Vq, Bq, wqS, Thi, Tlo, Lhi, Llo, par
             reason = 2
             break
         if adapt:
-            marks = _marks(U, mean, row, ind_kind, refine, coarsen, buffer)
+            marks = _marks(U, mean, row, ind_kind, refine, coarsen, buffer, lv, nz, kink)
             nlv, nix, src, knd = _adapt_tree(lv, ix, marks, L)
             changed = nlv.size != lv.size
             if not changed:
@@ -349,6 +349,7 @@ def run_lts(
     coarsen: float = 0.005,
     buffer: int = 3,
     adapt: bool = True,
+    kink: float = 0.0,
 ) -> AdaptiveRun:
     """Advance an adaptive column to ``t_end`` by macro steps of ``2^K dt`` (module docstring),
     ``dt <= dt_max`` the smallest element's step, chosen so that the macro steps end on
@@ -390,7 +391,7 @@ def run_lts(
         float(t_end), float(dt), vq, bq, wqS, thi, tlo, lhi, llo, params, ext, fext,
         float(semi.S), t.p, limiter == "bounds", k["Vc"], k["mean"], k["one"], k["vcmax"],
         kernels.flush_tiny(), INDICATOR_KINDS[indicator], row, float(refine), float(coarsen),
-        int(buffer), R, P, mean_rows, bool(adapt),
+        int(buffer), R, P, mean_rows, bool(adapt), float(kink),
     )  # fmt: skip
     tree = Tree(semi.tree.n0, lv.copy(), np.ascontiguousarray(ix.reshape(-1, 1)))
     if not tree.same_as(semi.tree):
