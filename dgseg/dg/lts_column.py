@@ -250,9 +250,90 @@ def _macro(U, lv, L, K, t, dt, h, Vq, Bq, wqS, Thi, Tlo, Lhi, Llo, params, ext, 
     return work
 
 
+def _marks_directed(U, mean, refine, coarsen, behind, lv, nz, kink, kink_level, reach, S, params):
+    """The marks of ``adaptive_stepper._marks`` (jump indicator, optional kink indicator) with
+    the buffer laid where the marked feature can go before the next adaptation, not on both
+    sides: a jump between the means a, b moves at its Rankine-Hugoniot speed
+    ``v = -S (F(b) - F(a)) / (b - a)`` (a kink at the characteristic speed, the same secant
+    over the neighbours' means), so the elements up to ``|v| reach`` ahead of it (``reach``
+    the time to the next adaptation) plus one are marked, and ``behind`` elements behind it.
+    The kink indicator refines only below level ``kink_level``: the error at a fan's edge falls
+    like h^2 (a jump of the slope), at a shock like h, so the edges need fewer levels.
+    """
+    n, nb = U.shape
+    m = np.empty(n)
+    for j in range(n):
+        a = 0.0
+        for b in range(nb):
+            a += mean[b] * U[j, b]
+        m[j] = a
+    h = np.empty(n)
+    c = np.empty(n)
+    z = 0.0
+    for j in range(n):
+        h[j] = (1.0 / nz) / 2.0 ** lv[j]
+        c[j] = z + 0.5 * h[j]
+        z += h[j]
+    val = np.zeros(n)
+    vel = np.zeros(n)  # the speed of the feature that marks j
+    for j in range(n - 1):
+        d = abs(m[j + 1] - m[j])
+        v = 0.0
+        if d > 1e-14:
+            v = -S * (_F(m[j + 1], params) - _F(m[j], params)) / (m[j + 1] - m[j])
+        if d > val[j]:
+            val[j] = d
+            vel[j] = v
+        if d > val[j + 1]:
+            val[j + 1] = d
+            vel[j + 1] = v
+    curv = np.zeros(n)
+    kvel = np.zeros(n)
+    if kink > 0.0:
+        for j in range(1, n - 1):
+            sp = (m[j + 1] - m[j]) / (c[j + 1] - c[j])
+            sm = (m[j] - m[j - 1]) / (c[j] - c[j - 1])
+            curv[j] = h[j] * abs(sp - sm)
+            d = m[j + 1] - m[j - 1]
+            if abs(d) > 1e-14:
+                kvel[j] = -S * (_F(m[j + 1], params) - _F(m[j - 1], params)) / d
+    near = np.zeros(n, dtype=np.bool_)
+    for j in range(n):
+        hit = val[j] > refine
+        v = vel[j]
+        if not hit and kink > 0.0 and curv[j] > kink and lv[j] < kink_level:
+            hit = True
+            v = kvel[j]
+        if not hit:
+            continue
+        near[j] = True
+        dist = abs(v) * reach
+        # ahead: every element whose centre lies within dist + h_j of c_j, at least one
+        k = j
+        if v >= 0.0:
+            while k + 1 < n and (k == j or c[k] - c[j] <= dist + h[j]):
+                k += 1
+                near[k] = True
+            for k in range(max(0, j - behind), j):
+                near[k] = True
+        else:
+            while k - 1 >= 0 and (k == j or c[j] - c[k] <= dist + h[j]):
+                k -= 1
+                near[k] = True
+            for k in range(j + 1, min(n, j + behind + 1)):
+                near[k] = True
+    marks = np.zeros(n, dtype=np.int64)
+    for j in range(n):
+        if near[j]:
+            marks[j] = 1
+        elif val[j] < coarsen and (kink <= 0.0 or curv[j] < 0.25 * kink):
+            marks[j] = -1
+    return marks
+
+
 def _run(U, lv, ix, nz, L, K, t, t_end, dt, Vq, Bq, wqS, Thi, Tlo, Lhi, Llo, params, ext, Fext,
          S, p, limit, Vc, mean, one, vcmax, tiny, ind_kind, row, refine, coarsen, buffer, R, P,
-         mean_rows, adapt, kink):  # fmt: skip
+         mean_rows, adapt, kink, directed, kink_level):  # fmt: skip
     """Macro steps with adaptation between them, to ``t_end``; new (U, lv, ix) and counters."""
     macro = dt * 2.0**K
     steps = 0
@@ -285,7 +366,11 @@ def _run(U, lv, ix, nz, L, K, t, t_end, dt, Vq, Bq, wqS, Thi, Tlo, Lhi, Llo, par
             reason = 2
             break
         if adapt:
-            marks = _marks(U, mean, row, ind_kind, refine, coarsen, buffer, lv, nz, kink)
+            if directed:
+                marks = _marks_directed(U, mean, refine, coarsen, buffer, lv, nz, kink,
+                                        kink_level, macro, S, params)  # fmt: skip
+            else:
+                marks = _marks(U, mean, row, ind_kind, refine, coarsen, buffer, lv, nz, kink)
             nlv, nix, src, knd = _adapt_tree(lv, ix, marks, L)
             changed = nlv.size != lv.size
             if not changed:
@@ -329,7 +414,7 @@ def _compiled(semi):
         for name in ("_split", "_marks", "_adapt_tree", "_transfer"):
             ag[name] = jit(kernels._copy(getattr(adaptive_stepper, name), ag, tag + "_lts"))
             g[name] = ag[name]
-        for name in ("_rhs_group", "_bounds_rows", "_macro"):
+        for name in ("_rhs_group", "_bounds_rows", "_macro", "_marks_directed"):
             g[name] = jit(kernels._copy(globals()[name], g, tag))
         _COMPILED[tag] = jit(kernels._copy(_run, g, tag))
     return _COMPILED[tag]
@@ -350,6 +435,8 @@ def run_lts(
     buffer: int = 3,
     adapt: bool = True,
     kink: float = 0.0,
+    directed: bool = False,
+    kink_level: int | None = None,
 ) -> AdaptiveRun:
     """Advance an adaptive column to ``t_end`` by macro steps of ``2^K dt`` (module docstring),
     ``dt <= dt_max`` the smallest element's step, chosen so that the macro steps end on
@@ -379,7 +466,7 @@ def run_lts(
     mean_rows = np.ascontiguousarray(R.transpose(0, 2, 1) @ t.mean)
     macro = (t_end - t0) / math.ceil((t_end - t0) / (dt_max * 2**K) * (1.0 - 1e-12))
     dt = macro / 2**K
-    if adapt and 2**K * dt * semi.wave_speed > buffer * semi.h_min * (1.0 + 1e-12):
+    if adapt and not directed and 2**K * dt * semi.wave_speed > buffer * semi.h_min * (1.0 + 1e-12):
         raise ValueError(
             f"run_lts: a macro step of 2^{K} steps lets a wave cross more than buffer = {buffer}"
             " smallest elements between adaptations (raise buffer or lower K)"
@@ -392,6 +479,7 @@ def run_lts(
         float(semi.S), t.p, limiter == "bounds", k["Vc"], k["mean"], k["one"], k["vcmax"],
         kernels.flush_tiny(), INDICATOR_KINDS[indicator], row, float(refine), float(coarsen),
         int(buffer), R, P, mean_rows, bool(adapt), float(kink),
+        bool(directed), int(semi.levels if kink_level is None else kink_level),
     )  # fmt: skip
     tree = Tree(semi.tree.n0, lv.copy(), np.ascontiguousarray(ix.reshape(-1, 1)))
     if not tree.same_as(semi.tree):
