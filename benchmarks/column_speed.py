@@ -18,7 +18,10 @@ projection, loop; ``time.process_time``, one thread), medians of 3 runs under 1 
 * ``adaptive-lts p=P r=R K=K``: the same with local time stepping
   (``dgseg/dg/lts_column.run_lts``: the levels subcycled in ``K + 1`` groups, refluxed), a
   buffer of ``2^K / (3 cfl)`` elements rounded up (6 for K = 4, 11 for K = 5), adaptation after
-  every macro step of ``2^K`` smallest steps;
+  every macro step of ``2^K`` smallest steps; ``... kink=k``: with the kink indicator too
+  (``h |change of the slope of the means|`` above k refines, below level 7: the fan's edges)
+  and the directed buffer (marks ahead of a jump or kink as far as its Rankine-Hugoniot speed
+  carries it in a macro step, plus one, and one behind);
 * ``adaptive p=1 case-loop``: ``dgseg.run`` with ``[mesh] levels`` (the steps compiled, the
   adaptation in Python every 2 steps with a buffer of 1, ``adapt.refine = 0.02``);
 * ``peer``: Clawpack's PyClaw (``work_precision.run_column_peer``), its piecewise-constant field.
@@ -55,6 +58,7 @@ TARGETS = (1e-3, 1e-4, 1e-5)
 NZ0 = 50  # coarse elements of the adaptive runs
 BUFFER = 3
 CFL = 0.9
+KINK_LEVEL = 7  # the kink indicator refines below this level (fan edges: error ~ h^2)
 LIMITER = WP.DEFAULT_LIMITER["graded"]
 
 
@@ -134,9 +138,11 @@ def adaptive_row(p: int, levels: int, refine: float) -> dict:
     }
 
 
-def lts_row(p: int, levels: int, refine: float, K: int, buffer: int) -> dict:
+def lts_row(p: int, levels: int, refine: float, K: int, buffer: int, kink: float = 0.0) -> dict:
     """One adaptive run with local time stepping (``dgseg/dg/lts_column.run_lts``): groups of
-    levels subcycled, ``K = min(K, levels)`` halvings of the macro step."""
+    levels subcycled, ``K = min(K, levels)`` halvings of the macro step.  ``kink > 0``: the
+    kink indicator (threshold ``kink``, below level ``KINK_LEVEL``) and the directed buffer
+    (``buffer`` elements behind a feature)."""
     from dgseg.dg.lts_column import run_lts
 
     c0, w0 = time.process_time(), time.perf_counter()
@@ -150,10 +156,11 @@ def lts_row(p: int, levels: int, refine: float, K: int, buffer: int) -> dict:
     k = min(K, levels)
     out = run_lts(
         semi, U0, 0.0, case.time.end, dt, K=k, limiter=LIMITER, refine=refine,
-        coarsen=refine / 4, buffer=buffer,
+        coarsen=refine / 4, buffer=buffer, kink=kink, directed=kink > 0, kink_level=KINK_LEVEL,
     )  # fmt: skip
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     return {
+        "kink": kink,
         "cpu": cpu,
         "wall": wall,
         "error": l1_adapted(semi, out.U),
@@ -218,7 +225,7 @@ def main(argv=None) -> int:
             "python": [50, 100],
             "adaptive": {(1, 0.01): [0, 1, 2], (2, 0.02): [0, 1]},
             "case": [1, 2],
-            "lts": {(1, 0.01, 4, 6): [1, 2, 3]},
+            "lts": {(1, 0.01, 4, 6, 0.0): [1, 2, 3], (1, 0.015, 6, 1, 3e-4): [1, 2, 3]},
             "peer": [50, 100],
         }
     else:
@@ -237,8 +244,10 @@ def main(argv=None) -> int:
             },
             "case": list(range(1, 6)),
             "lts": {
-                (1, 0.01, 4, 6): list(range(0, 10)),
-                (1, 0.005, 5, 11): list(range(0, 11)),
+                (1, 0.01, 4, 6, 0.0): list(range(0, 10)),
+                (1, 0.005, 5, 11, 0.0): list(range(0, 11)),
+                (1, 0.015, 6, 1, 3e-4): list(range(0, 12)),
+                (1, 0.01, 5, 1, 3e-4): list(range(0, 11)),
             },
             "peer": [50, 100, 200, 400, 800, 1600, 3200, 6400, 12800],
         }
@@ -250,6 +259,7 @@ def main(argv=None) -> int:
         adaptive_row(p, 2, 0.02)
     case_loop_row(1)
     lts_row(1, 2, 0.02, 2, 4)
+    lts_row(1, 2, 0.02, 2, 1, 3e-4)
     if with_peer:
         WP.run_column_peer("graded", 20)
     curves: dict[str, list[dict]] = {}
@@ -283,11 +293,11 @@ def main(argv=None) -> int:
             r = _median(lambda lv=lv, p=p, refine=refine: adaptive_row(p, lv, refine))
             curves[label].append(r)
             show(label, r)
-    for (p, refine, K, buffer), levels in lad["lts"].items():
-        label = f"adaptive-lts p={p} r={refine:g} K={K}"
+    for (p, refine, K, buffer, kink), levels in lad["lts"].items():
+        label = f"adaptive-lts p={p} r={refine:g} K={K}" + (f" kink={kink:g}" if kink else "")
         curves[label] = []
         for lv in levels:
-            r = _median(lambda lv=lv, a=(p, refine, K, buffer): lts_row(a[0], lv, *a[1:]))
+            r = _median(lambda lv=lv, a=(p, refine, K, buffer, kink): lts_row(a[0], lv, *a[1:]))
             curves[label].append(r)
             show(label, r)
     label = "adaptive p=1 case-loop"
