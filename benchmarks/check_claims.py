@@ -603,6 +603,8 @@ CSPEED = "column_speed.json"
 AD1 = "adaptive p=1 r=0.01"  # the adaptive curve docs/performance.md quotes
 LTS1 = "adaptive-lts p=1 r=0.01 K=4"  # and its local-time-stepping twin
 LTS2 = "adaptive-lts p=1 r=0.005 K=5"
+LTS3 = "adaptive-lts p=1 r=0.015 K=6 kink=0.0003"  # the kink indicator, directed buffer
+LTS4 = "adaptive-lts p=1 r=0.01 K=5 kink=0.0003"
 
 
 def _cs_run(d: dict, curve: str, levels: int) -> dict:
@@ -653,6 +655,19 @@ def column_lts_table(d: dict) -> list[str]:
         out.append(
             f"| {r['levels']} | {r['K']} | {r['error']:.2e} | {r['cpu']:.3g} | {r['macro_steps']} "
             f"| {r['elements_final']} ({r['elements_max']}) | {ratio} |"
+        )
+    return out
+
+
+def column_error_sites_table(d: dict) -> list[str]:
+    """docs/performance.md, "Column speed": the graded column's L1 error by region."""
+    out = []
+    for r in d["rows"]:
+        s = r["sites"]
+        out.append(
+            f"| {r['levels']} | {r['refine']:g} | {r['K']} | {r['buffer']} | {r['kink']:g} "
+            f"| {r['error']:.2e} | {s['wall']:.2e} | {s['fan']:.2e} | {s['shock']:.2e} "
+            f"| {r['cpu_one_run']:.2f} |"
         )
     return out
 
@@ -762,6 +777,7 @@ TABLES: list[tuple[str, tuple[str, ...], Callable[..., list[str]]]] = [
     ("docs/performance.md", ("column_speed.json",), column_loop_table),
     ("docs/performance.md", ("column_speed.json",), column_adaptive_table),
     ("docs/performance.md", ("column_speed.json",), column_lts_table),
+    ("docs/performance.md", ("column_error_sites.json",), column_error_sites_table),
     ("docs/numerics.md", ("adaptive_section.json",), adaptive_section_peer_table),
     ("docs/dpm.md", ("calibration.json",), calibration_table),
     ("docs/dpm.md", ("dpm_engines_reduced.json",), engines_table),
@@ -1334,6 +1350,23 @@ CLAIMS: list[Claim] = [
         V(CSPEED, lambda d: d["peer_over_curve"][AD1]["1e-04"], "{:.1f}"),
         V(CSPEED, "crossings.uniform p=1.1e-04.cpu_interpolated", "{:.2f}"),
         V(CSPEED, lambda d: 1.0 / d["peer_over_curve"]["uniform p=1"]["1e-04"], "{:.1f}"),
+    ),
+    C(
+        PERF,
+        "time stepping, p = 1, r = 0.015, K = 6 crosses it at about {} s CPU (L = 10, h_min = "
+        "1/51200: {} in {} s, {} elements at most), in the same run as the peer, which does not "
+        "reach it on {} cells ({} in {} s); with r = 0.01, K = 5 at about {} s "
+        "(L = 10: {} in {} s)",
+        V(CSPEED, lambda d: d["crossings"][LTS3]["1e-05"]["cpu_interpolated"], "{:.2f}"),
+        V(CSPEED, lambda d: _cs_run(d, LTS3, 10)["error"], "{:.1e}"),
+        V(CSPEED, lambda d: _cs_run(d, LTS3, 10)["cpu"], "{:.2f}"),
+        V(CSPEED, lambda d: _cs_run(d, LTS3, 10)["elements_max"], "{}"),
+        V(CSPEED, lambda d: d["curves"]["peer"][-1]["nz"], "{}"),
+        V(CSPEED, lambda d: d["curves"]["peer"][-1]["error"], "{:.1e}"),
+        V(CSPEED, lambda d: d["curves"]["peer"][-1]["cpu"], "{:.1f}"),
+        V(CSPEED, lambda d: d["crossings"][LTS4]["1e-05"]["cpu_interpolated"], "{:.2f}"),
+        V(CSPEED, lambda d: _cs_run(d, LTS4, 10)["error"], "{:.1e}"),
+        V(CSPEED, lambda d: _cs_run(d, LTS4, 10)["cpu"], "{:.1f}"),
     ),
     C(
         PERF,
