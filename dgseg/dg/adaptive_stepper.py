@@ -13,7 +13,14 @@ tree of the column (leaves sorted in z, neighbours adjacent):
 * marks: the ``jump`` indicator (largest jump of the element mean to a neighbour's) or the
   ``modal`` one (amplitude of the highest Legendre mode), ``+1`` above ``refine`` and within
   ``buffer`` elements of such an element, ``-1`` below ``coarsen`` away from them
-  (``adaptive_column.marks_from_indicator``, whose buffer is one element);
+  (``adaptive_column.marks_from_indicator``, whose buffer is one element); with ``kink > 0``
+  also the **kink indicator**: ``h_j |s_+ - s_-|``, the change across element j of the slope
+  of the element means (divided differences over the centre distances, so zero on a linear
+  profile whatever the levels), above ``kink`` refines, and coarsening needs it below
+  ``kink / 4``.  A fan's edges are kinks (a jump of the slope): the jump indicator sees there
+  only the fan's slope times h, below its threshold, and leaves them coarse, while the
+  slope change stays of order h times the slope jump (``docs/performance.md``, "Column speed":
+  on the graded column the fan's lower edge, arriving at the wall, held most of the error);
 * the tree: ``adapt._adapt_tree_1d`` line by line (halve the marked leaves below
   ``max_level``, split the coarser of any two neighbours that differ by two levels until 2:1
   balance holds, merge sibling pairs both marked -1 where balance allows), so the leaf sets

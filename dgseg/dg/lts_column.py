@@ -26,6 +26,14 @@ argument that keeps the cell means in [0, 1] covers the interior of every group 
 correction at its faces; ``tests/test_lts_column.py`` checks the bounds and the mass on the
 graded column, and the run stops (``"diverged"``) if a mean leaves [0, 1] by more than 1e-10.
 The limiter is the bounds limiter (or none); constant S; ssprk3.
+
+The marks are ``adaptive_stepper._marks`` (jump or modal indicator, optional kink indicator),
+with a buffer of ``buffer`` elements on both sides, which must cover the fastest wave in a
+macro step (checked).  ``directed=True`` lays the buffer where each marked feature goes
+instead (:func:`_marks_directed`): ahead of a jump by its Rankine-Hugoniot speed times the
+macro step plus one element, ``buffer`` elements behind; a shock moves at that speed, so the
+refined zone around it is a few elements instead of ``2 (2^K cfl / 3)`` (at 10 levels the
+shock's zone is most of the work).  ``kink_level`` caps the kink indicator's refinement.
 """
 
 from __future__ import annotations
@@ -444,6 +452,10 @@ def run_lts(
 
     ``AdaptiveRun.steps`` counts macro steps, ``rhs_evaluations`` element-stage evaluations
     divided by the element count at the end (for comparison with a global step).
+
+    ``kink``: the kink indicator's threshold (0: off), below level ``kink_level`` (default
+    the finest); ``directed``: the buffer ahead of each feature by its speed, ``buffer``
+    elements behind (module docstring), without the check of ``buffer`` against the macro step.
     """
     if semi.S_of_z is not None or semi.S is None:
         raise ValueError("run_lts: constant S only")
