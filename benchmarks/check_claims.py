@@ -1615,6 +1615,14 @@ CLAIMS: list[Claim] = [
         V("adaptive_column.json", lambda d: 1e6 * d["adaptation_seconds"], "{:.0f}"),
         V("adaptive_column.json", "adaptation_elements", "{}"),
     ),
+    # the README's adaptive figure 2(a) picture (benchmarks/figures_mesh.py --name
+    # figures_mesh_adaptive)
+    C(
+        README,
+        "at t = 1 the quadtree holds {} elements ({} at most so far)",
+        V("figures_mesh_adaptive.json", "picture.elements", "{}"),
+        V("figures_mesh_adaptive.json", "picture.elements_max", "{}"),
+    ),
     # the written field of the adapted steady mode (benchmarks/steady_adaptive_output.py)
     C(
         STEADY_DOC,
