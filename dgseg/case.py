@@ -82,7 +82,7 @@ TABLES: dict[str, dict[str, Key]] = {
             "int",
             ABSENT,
             lo=0,
-            hi=8,
+            hi=12,
             default_text="`0`",
             doc="adaptive mesh: halve elements up to this often where needed (0: uniform)",
         ),
@@ -100,6 +100,29 @@ TABLES: dict[str, dict[str, Key]] = {
             "compiled",
             "local",
             doc="column loop: adapt in Python, compiled, or local time steps (numerics.md)",
+        ),
+        "kink": Key(
+            "float",
+            0.0,
+            lo=0.0,
+            doc="also refine where the slope of the element means changes by more than this"
+            " (h times its jump; 0: off; stepping compiled or local)",
+        ),
+        "kink_level": Key(
+            "int",
+            ABSENT,
+            lo=1,
+            default_text="mesh.levels",
+            doc="the kink indicator refines below this level only (stepping local)",
+        ),
+        "lts_K": Key(
+            "int", 3, lo=1, hi=12, doc="stepping local: 2^K smallest steps per macro step"
+        ),
+        "buffer": _choice(
+            "symmetric",
+            "symmetric",
+            "directed",
+            doc="stepping local: marks spread both ways, or ahead of a feature by its speed",
         ),
     },
     "solver": {

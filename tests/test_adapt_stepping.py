@@ -176,3 +176,76 @@ def test_with_levels_zero_the_key_changes_nothing():
         for s in ("python", "compiled", "local")
     ]
     assert all(np.array_equal(runs[0], U) for U in runs[1:])
+
+
+def _l1_adapted(res: dgseg.Result, U: np.ndarray) -> float:
+    """int_0^1 |phi_h - phi| with 16 Gauss points per element of the adapted mesh, against
+    the exact graded column of ``cases/column-graded-1e-5.toml`` (k = 2, S = 1, share 0.5)."""
+    from dgseg.exact import column_solution
+    from dgseg.physics import SegregationFlux
+
+    semi = res.semi
+    s, w = np.polynomial.legendre.leggauss(16)
+    s, w = 0.5 * (s + 1.0), 0.5 * w
+    z = semi.z0[:, None] + semi.h[:, None] * s[None, :]
+    at = dgseg.Result({}, U=U, semi=semi).phi_at_points(None, z.ravel())
+    exact = column_solution(1.0, z.ravel(), 1.0, SegregationFlux(2.0), 0.5, "normally-graded")
+    return float(((np.abs(at - exact).reshape(z.shape) @ w) * semi.h).sum())
+
+
+def test_kink_and_directed_buffer_keys_give_the_direct_run_lts_call():
+    """``cases/column-graded-1e-5.toml`` (levels 10, r = 0.015, lts_K 6, kink 3e-4 below level
+    7, directed buffer): the answer of ``run_lts`` called directly with those arguments (the
+    curve of benchmarks/column_speed.py), L1 <= 1e-5 against the exact column, mass to 1e-12."""
+    from dgseg.dg.fields import initial_adapted
+    from dgseg.dg.lts_column import run_lts
+    from dgseg.runs.compose import build_semidiscretisation, initial_profile
+    from dgseg.runs.transient import adapt_marks, output_aligned_step
+
+    case = dgseg.Case.from_toml(CASES / "column-graded-1e-5.toml")
+    res = dgseg.run(case, write=False, quiet=True)
+    s = res.summary
+    assert s["status"] == "completed" and s["mass_balance"] < 1e-12
+    semi = build_semidiscretisation(case)
+    U0 = initial_adapted(semi, initial_profile(case), adapt_marks(case))
+    dt = output_aligned_step(0.9 * semi.stable_dt(), 1.0)
+    out = run_lts(
+        semi, U0, 0.0, 1.0, dt, K=6, limiter="bounds", refine=0.015, coarsen=0.00375,
+        buffer=1, kink=3e-4, directed=True, kink_level=7,
+    )  # fmt: skip
+    assert semi.tree.same_as(res.semi.tree)
+    l1_case, l1_direct = _l1_adapted(res, res.U), _l1_adapted(res, out.U)
+    assert abs(l1_case - l1_direct) <= 1e-12
+    assert l1_case <= 1e-5 and s["l1_error"] <= 1e-5  # the summary's own quadrature too
+    # without the kink indicator (the other keys kept) the fan's edges stay coarse
+    plain = dgseg.run(case.replace({"adapt.kink": 0.0}), write=False, quiet=True)
+    assert plain.summary["l1_error"] > 1e-5
+
+
+@pytest.mark.parametrize(
+    "changes, key, says",
+    [
+        ({"adapt.kink": 1e-3, "adapt.stepping": "python"}, "adapt.kink", "'compiled' or 'local'"),
+        ({"adapt.lts_K": 4, "adapt.stepping": "compiled"}, "adapt.lts_K", "'local' only"),
+        ({"adapt.buffer": "directed", "adapt.stepping": "python"}, "adapt.buffer", "'local'"),
+        ({"adapt.kink_level": 2, "adapt.stepping": "compiled"}, "adapt.kink_level", "'local'"),
+        ({"adapt.kink_level": 5, "adapt.stepping": "local"}, "adapt.kink_level", "mesh.levels"),
+    ],
+)
+def test_kink_and_lts_keys_are_refused_where_they_do_not_apply(changes, key, says, tmp_path):
+    case = graded().replace(changes)
+    with pytest.raises(CaseError) as e:
+        dgseg.run(case, tmp_path, quiet=True)
+    msg = str(e.value)
+    assert key in msg and says in msg and "\n" not in msg
+
+
+def test_kink_on_the_compiled_route_conserves_and_refines_more():
+    """``adapt.kink`` reaches ``run_adaptive`` too: mass and bounds kept, more elements."""
+    runs = {
+        k: dgseg.run(graded(adapt__stepping="compiled", adapt__kink=k), write=False, quiet=True)
+        for k in (0.0, 1e-3)
+    }
+    s = runs[1e-3].summary
+    assert s["mass_balance"] < 1e-12 and s["phi_min"] >= -1e-12 and s["phi_max"] <= 1 + 1e-12
+    assert s["elements_max"] > runs[0.0].summary["elements_max"]

@@ -237,7 +237,7 @@ def test_paraview_reads_the_adapted_output(adaptive_output):
 @pytest.mark.parametrize(
     "changes, key",
     [
-        ({"mesh.levels": 9}, "mesh.levels"),
+        ({"mesh.levels": 13}, "mesh.levels"),
         ({"mesh.levels": -1}, "mesh.levels"),
         ({"mesh.levels": 1.5}, "mesh.levels"),
         ({"mesh.levels": 2, "adapt.coarsen": 0.5}, "adapt.coarsen"),

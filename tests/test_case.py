@@ -53,7 +53,7 @@ def test_shipped_cases_validate():
                 )
         again = Case.from_dict(case.data["_input"])
         assert again.to_dict() == case.to_dict(), path.name
-    assert kinds == {"dg", "exact", "dpm", "sweep"} and len(paths) == 23
+    assert kinds == {"dg", "exact", "dpm", "sweep"} and len(paths) == 24
 
 
 def test_S0_resolves_through_size_and_density_ratio():

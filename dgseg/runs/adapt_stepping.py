@@ -6,7 +6,16 @@
   loop too (the same marks, tree and projections, so the same answer to round-off, not bit for
   bit: the projections are loops there and matrix products here).
 * ``"local"``: ``dg.lts_column.run_lts``, the levels subcycled at their own steps with flux
-  registers (Berger & Colella 1989), ``K = 3`` (four groups) and the bounds limiter.
+  registers (Berger & Colella 1989), ``K = adapt.lts_K`` (default 3: four groups) and the
+  bounds limiter.
+
+``adapt.kink > 0`` (both compiled routes) adds the kink indicator of ``dg/adaptive_stepper.py``
+(refine where ``h |change of the slope of the element means|`` exceeds it: the fan's edges,
+where the jump indicator sees next to nothing), below level ``adapt.kink_level`` (``"local"``
+only; default the finest).  ``adapt.buffer = "directed"`` (``"local"`` only) spreads the marks
+ahead of each jump or kink as far as its Rankine-Hugoniot speed carries it in a macro step and
+one element behind (``lts_column.run_lts(directed=True, buffer=1)``); ``"symmetric"`` (default)
+spreads them ``ceil(2^K dt c / h_min)`` elements both ways, the most a wave crosses per macro step.
 
 Both compiled routes return to Python between chunks: at every save time of the callbacks
 (then the save writes the adapted mesh of that step), after ``CHUNK_STEPS`` steps
@@ -34,8 +43,12 @@ from ..errors import CaseError
 
 Array = np.ndarray
 
-#: the groups of levels of ``"local"`` (``lts_column``: 2^K smallest steps per macro step)
+#: the default groups of levels of ``"local"`` (``adapt.lts_K``: 2^K smallest steps per macro
+#: step)
 LTS_K = 3
+
+#: the elements behind a feature of the directed buffer (ahead: its speed's reach, plus one)
+DIRECTED_BEHIND = 1
 
 #: steps per compiled chunk of ``"compiled"`` (the interrupt check runs between chunks)
 CHUNK_STEPS = 2000
@@ -45,7 +58,23 @@ def check_stepping(case: Case) -> None:
     """Refuse an ``[adapt] stepping`` the case's other settings do not allow (one line)."""
     if case.mesh.get("levels", 0) == 0:  # a uniform mesh: nothing to adapt, nothing to choose
         return
-    s = case.adapt.stepping
+    a = case.adapt
+    s = a.stepping
+    levels = case.mesh.levels
+    if a.kink > 0.0 and s == "python":
+        raise CaseError("adapt.kink", a.kink, "needs adapt.stepping = 'compiled' or 'local'")
+    if s != "local":
+        for name, default in (("lts_K", LTS_K), ("buffer", "symmetric")):
+            if getattr(a, name) != default:
+                why = f"applies to adapt.stepping = 'local' only (not {s!r})"
+                raise CaseError(f"adapt.{name}", getattr(a, name), why)
+    kink_level = a.get("kink_level")
+    if kink_level is not None:
+        if s != "local":
+            why = f"applies to adapt.stepping = 'local' only (not {s!r})"
+            raise CaseError("adapt.kink_level", kink_level, why)
+        if kink_level > levels:
+            raise CaseError("adapt.kink_level", kink_level, f"must be <= mesh.levels = {levels}")
     if s == "python":
         return
     key = "adapt.stepping"
@@ -99,9 +128,14 @@ def integrate_adaptive(
     t_end = case.time.end
     state = State(U=np.array(U0, dtype=float), t=t0)
     buffer = 1
-    if a.stepping == "local":
+    K = a.lts_K
+    directed = a.buffer == "directed"
+    kink_level = a.get("kink_level")
+    if a.stepping == "local" and directed:
+        buffer = DIRECTED_BEHIND  # run_lts marks ahead by each feature's own speed
+    elif a.stepping == "local":
         # a wave may cross at most `buffer` smallest elements per macro step of 2^K steps
-        cross = 2**LTS_K * dt * semi.wave_speed / semi.h_min
+        cross = 2**K * dt * semi.wave_speed / semi.h_min
         buffer = max(1, math.ceil(cross * (1.0 - 1e-12)))
     try:
         for cb in callbacks:
@@ -113,17 +147,17 @@ def integrate_adaptive(
                 U_old = state.U
                 if a.stepping == "local":
                     out = run_lts(
-                        semi, state.U, state.t, t_stop, dt, K=LTS_K, limiter=sv.limiter,
+                        semi, state.U, state.t, t_stop, dt, K=K, limiter=sv.limiter,
                         indicator=a.indicator, refine=a.refine, coarsen=a.coarsen,
-                        buffer=buffer,
+                        buffer=buffer, kink=a.kink, directed=directed, kink_level=kink_level,
                     )  # fmt: skip
-                    state.dt = (out.t - state.t) / max(out.steps * 2**LTS_K, 1)
+                    state.dt = (out.t - state.t) / max(out.steps * 2**K, 1)
                 else:
                     out = run_adaptive(
                         semi, state.U, state.t, t_stop, dt, limiter=sv.limiter,
                         tvb_M=sv.tvb_M, venkat_K=sv.venkat_K, scheme=sv.integrator,
                         indicator=a.indicator, refine=a.refine, coarsen=a.coarsen,
-                        every=a.every, buffer=buffer, max_steps=CHUNK_STEPS,
+                        every=a.every, buffer=buffer, max_steps=CHUNK_STEPS, kink=a.kink,
                     )  # fmt: skip
                     state.dt = dt
                 if out.steps == 0:
