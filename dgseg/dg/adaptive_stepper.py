@@ -55,7 +55,7 @@ import numpy as np
 from . import kernels
 from .adapt import Tree, projection_matrix, restriction_matrix
 from .adaptive_column import AdaptiveColumn1D, _legendre_rows
-from .column_stepper import KINDS, _template, _warm_python_kernels
+from .column_stepper import KINDS, _template, _warm_python_kernels, serial_kernels
 from .limiters import _kernel_tables
 from .tables import cfl_coefficient
 from .timestepping import SHU_OSHER
@@ -428,15 +428,7 @@ def _compiled(semi):
     tag = fk.tag
     if tag not in _COMPILED:
         g = dict(globals())
-        g.update(
-            _volume=fk.volume_1d.serial,
-            _faces=fk.faces_1d.serial,
-            _stage=kernels.stage_update.serial,
-            _stage_flush=kernels.stage_update_flush.serial,
-            _bounds=kernels.bounds_kernel.serial,
-            _tvb=kernels.tvb_1d_kernel.serial,
-            _venkat=kernels.venkat_1d_kernel.serial,
-        )
+        g.update(serial_kernels(fk))
         jit = numba.njit(cache=True, error_model="numpy")
         for name in ("_marks", "_split", "_adapt_tree", "_transfer"):
             g[name] = jit(kernels._copy(globals()[name], g, tag))

@@ -223,21 +223,28 @@ def _warm_python_kernels(semi, kind: int) -> None:
         bounds_limiter(V, t)
 
 
+def serial_kernels(fk) -> dict[str, object]:
+    """The one-thread kernels a compiled column loop calls, by the names its source uses: the
+    RHS of the flux kernels ``fk`` (``kernels.flux_kernels``), the stage updates and the
+    limiters (the ones the Python loop calls, so the loop is bit for bit the Python one)."""
+    return {
+        "_volume": fk.volume_1d.serial,
+        "_faces": fk.faces_1d.serial,
+        "_stage": kernels.stage_update.serial,
+        "_stage_flush": kernels.stage_update_flush.serial,
+        "_bounds": kernels.bounds_kernel.serial,
+        "_tvb": kernels.tvb_1d_kernel.serial,
+        "_venkat": kernels.venkat_1d_kernel.serial,
+    }
+
+
 def _compiled(semi):
     """The chunk function bound to the kernels of ``semi``'s flux law (memoised, cached)."""
     fk = semi._kernels
     tag = fk.tag
     if tag not in _COMPILED:
         g = dict(globals())
-        g.update(
-            _volume=fk.volume_1d.serial,
-            _faces=fk.faces_1d.serial,
-            _stage=kernels.stage_update.serial,
-            _stage_flush=kernels.stage_update_flush.serial,
-            _bounds=kernels.bounds_kernel.serial,
-            _tvb=kernels.tvb_1d_kernel.serial,
-            _venkat=kernels.venkat_1d_kernel.serial,
-        )
+        g.update(serial_kernels(fk))
         f = kernels._copy(_chunk, g, tag)
         _COMPILED[tag] = numba.njit(cache=True, error_model="numpy")(f)
     return _COMPILED[tag]
