@@ -157,12 +157,14 @@ def _bound(s, d, h, venkat, c):
 
 
 @numba.njit(cache=True, fastmath=K._FM)
-def slope_limit_tree(
-    U, mean, slope_x, slope_z, one, lin_x, lin_z, lo, hi, axis, west, gm, has_gm, hx, hz,
-    venkat, c, m, sx, sz, fx, fz,
+def _tree_factors(
+    U, mean, slope_x, slope_z, lo, hi, axis, west, gm, has_gm, hx, hz, venkat, c, m, sx, sz,
+    fx, fz,
 ):  # fmt: skip
-    """The TVB (``venkat`` False, ``c = M``) or smooth (``c = K``) slope limiter of
-    ``AdaptiveSection2D`` in place; returns the number of elements changed."""
+    """The first passes of both tree slope limiters (:func:`slope_limit_tree`,
+    :func:`venkat_bounds_tree`): every element's mean ``m`` and moments ``sx``, ``sz``, and the
+    factors ``fx``, ``fz`` of the moments, the least :func:`_bound` over the element's faces
+    (and, with ``has_gm``, the ghost means ``gm`` west of the elements ``west``)."""
     n, nb = U.shape
     for e in range(n):
         a0 = 0.0
@@ -188,6 +190,20 @@ def slope_limit_tree(
         for k in range(west.shape[0]):
             e = west[k]
             fx[e] = min(fx[e], _bound(sx[e], m[e] - gm[k], hx[e], venkat, c))
+
+
+@numba.njit(cache=True, fastmath=K._FM)
+def slope_limit_tree(
+    U, mean, slope_x, slope_z, one, lin_x, lin_z, lo, hi, axis, west, gm, has_gm, hx, hz,
+    venkat, c, m, sx, sz, fx, fz,
+):  # fmt: skip
+    """The TVB (``venkat`` False, ``c = M``) or smooth (``c = K``) slope limiter of
+    ``AdaptiveSection2D`` in place; returns the number of elements changed."""
+    n, nb = U.shape
+    _tree_factors(
+        U, mean, slope_x, slope_z, lo, hi, axis, west, gm, has_gm, hx, hz, venkat, c, m, sx, sz,
+        fx, fz,
+    )  # fmt: skip
     count = 0
     for e in range(n):
         ax = min(fx[e], 1.0)
@@ -222,30 +238,10 @@ def venkat_bounds_tree(
     coefficients (every check point a convex combination of them, the vertices check points).
     """
     n, nb = U.shape
-    for e in range(n):
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
-        for b in range(nb):
-            a0 += U[e, b] * mean[b]
-            a1 += U[e, b] * slope_x[b]
-            a2 += U[e, b] * slope_z[b]
-        m[e], sx[e], sz[e] = a0, a1, a2
-        fx[e] = 1.0
-        fz[e] = 1.0
-    for f in range(lo.shape[0]):
-        i, j = lo[f], hi[f]
-        d = m[j] - m[i]
-        if axis[f] == 0:
-            fx[i] = min(fx[i], _bound(sx[i], d, hx[i], True, c))
-            fx[j] = min(fx[j], _bound(sx[j], d, hx[j], True, c))
-        else:
-            fz[i] = min(fz[i], _bound(sz[i], d, hz[i], True, c))
-            fz[j] = min(fz[j], _bound(sz[j], d, hz[j], True, c))
-    if has_gm:
-        for k in range(west.shape[0]):
-            e = west[k]
-            fx[e] = min(fx[e], _bound(sx[e], m[e] - gm[k], hx[e], True, c))
+    _tree_factors(
+        U, mean, slope_x, slope_z, lo, hi, axis, west, gm, has_gm, hx, hz, True, c, m, sx, sz,
+        fx, fz,
+    )  # fmt: skip
     count = 0
     w = np.empty(nb)
     for e in range(n):
