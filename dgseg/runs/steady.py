@@ -67,7 +67,7 @@ from ..dg.march_mesh import MarchField
 from ..dg.marching import PsiMarch1D, graded_faces, mapped_faces, uniform_faces
 from ..dg.semidiscretisation import Section2D
 from ..dg.tables import cfl_coefficient, gauss, tables_1d
-from ..dg.timestepping import Callback, integrate, ssp_step, step_factor
+from ..dg.timestepping import Callback, State, integrate, ssp_step, step_factor
 from ..errors import CaseError
 from ..io.outputs import Result, element_counts, new_summary, prepare_outdir, write_summary
 from ..io.progress import Progress
@@ -159,6 +159,44 @@ def march_limiter(case: Case, march: PsiMarch1D):
     return limiter_for(case, march.tables, 1.0 / march.n)
 
 
+def _integrate_march(
+    case: Case,
+    march: PsiMarch1D | AdaptivePsiMarch1D,
+    U0: Array,
+    limit,
+    rec: StationsCallback | PsiStations,
+    more: list[Callback],
+    n_stations: int,
+    quiet: bool,
+) -> tuple[State, float, float]:
+    """The x-march of :func:`march_x` and :func:`march_x_adaptive` from ``U0`` to
+    ``case.mesh.length``: the step, ``integrate`` with the station recorder ``rec`` first, then
+    ``more`` and the progress line; returns the final state, the step dx and the wall time."""
+    # the scheme's step (timestepping.STEP_FACTORS; 1 for ssprk3) times the user's fraction
+    dx = case.solver.cfl * step_factor(case.solver.integrator, march.tables.p) * march.stable_dx()
+    if not math.isfinite(dx):  # no segregation: phi(x, psi) = phi_in(psi)
+        dx = case.mesh.length
+    callbacks: list[Callback] = [rec, *more]
+    if not quiet:
+        callbacks.append(ProgressCallback(Progress(case.mesh.length, label="x")))
+    t0 = time.perf_counter()
+    final = integrate(
+        U0,
+        0.0,
+        case.mesh.length,
+        dx,
+        march.rhs,
+        limit,
+        case.solver.integrator,
+        callbacks,
+        admissible=admissibility_check(march.means, case.solver.limiter),
+    )
+    wall = time.perf_counter() - t0
+    if len(rec.states) != n_stations:
+        raise RuntimeError(f"march recorded {len(rec.states)} of {n_stations} stations")
+    return final, dx, wall
+
+
 def march_x(
     case: Case,
     semi: Section2D,
@@ -175,29 +213,8 @@ def march_x(
     U0 = march.project(lambda psi: phi_in(z_of_psi(psi)))
     limit = march_limiter(case, march)
     limit(U0)  # the projection of a step overshoots
-    # the scheme's step (timestepping.STEP_FACTORS; 1 for ssprk3) times the user's fraction
-    dx = case.solver.cfl * step_factor(case.solver.integrator, march.tables.p) * march.stable_dx()
-    if not math.isfinite(dx):  # no segregation: phi(x, psi) = phi_in(psi)
-        dx = case.mesh.length
     rec = StationsCallback(stations)
-    callbacks: list[Callback] = [rec]
-    if not quiet:
-        callbacks.append(ProgressCallback(Progress(case.mesh.length, label="x")))
-    t0 = time.perf_counter()
-    final = integrate(
-        U0,
-        0.0,
-        case.mesh.length,
-        dx,
-        march.rhs,
-        limit,
-        case.solver.integrator,
-        callbacks,
-        admissible=admissibility_check(march.means, case.solver.limiter),
-    )
-    wall = time.perf_counter() - t0
-    if len(rec.states) != len(stations):
-        raise RuntimeError(f"march recorded {len(rec.states)} of {len(stations)} stations")
+    final, dx, wall = _integrate_march(case, march, U0, limit, rec, [], len(stations), quiet)
     return March(
         march=march,
         x=np.asarray(stations, dtype=float),
@@ -289,30 +306,12 @@ def march_x_adaptive(
 
     U0 = initial_march_mesh(march, lambda psi: phi_in(z_of_psi(psi)), marks, trial, fraction, limit)
     flux_in = march.flux_integral(U0)
-    dx = case.solver.cfl * step_factor(case.solver.integrator, march.tables.p) * march.stable_dx()
-    if not math.isfinite(dx):  # no segregation: phi(x, psi) = phi_in(psi)
-        dx = case.mesh.length
     rec = PsiStations(march, stations)
-    # stations first (each kept state on the tree it is kept with), then the adaptation
     adapt_cb = AdaptCallback(march, marks, case.adapt.every, math.inf)  # counts x-steps
-    callbacks: list[Callback] = [rec, adapt_cb]
-    if not quiet:
-        callbacks.append(ProgressCallback(Progress(case.mesh.length, label="x")))
-    t0 = time.perf_counter()
-    final = integrate(
-        U0,
-        0.0,
-        case.mesh.length,
-        dx,
-        march.rhs,
-        limit,
-        case.solver.integrator,
-        callbacks,
-        admissible=admissibility_check(march.means, case.solver.limiter),
+    # stations first (each kept state on the tree it is kept with), then the adaptation
+    final, dx, wall = _integrate_march(
+        case, march, U0, limit, rec, [adapt_cb], len(stations), quiet
     )
-    wall = time.perf_counter() - t0
-    if len(rec.states) != len(stations):
-        raise RuntimeError(f"march recorded {len(rec.states)} of {len(stations)} stations")
     return March(
         march=march,
         x=np.asarray(stations, dtype=float),
