@@ -51,7 +51,7 @@ from . import kernels
 from .adaptive_column import AdaptiveColumn1D
 from .limiters import _kernel_tables
 from .semidiscretisation import Column1D
-from .timestepping import SHU_OSHER, Callback, SolverDiverged, State
+from .timestepping import SHU_OSHER, Callback, State, after_step
 
 Array = np.ndarray
 
@@ -420,14 +420,7 @@ def integrate(
                 state.U, state.t, state.dt = U, t, dt
                 state.step += n
                 state.rhs_evaluations += n * stepper.nstages
-                if admissible is not None:
-                    msg = admissible(state.U)
-                    if msg:
-                        state.stop_reason = "diverged"
-                        raise SolverDiverged(f"at t = {state.t:.6g} (step {state.step}): {msg}")
-                for cb in callbacks:
-                    if cb.after_step(state, U_old):
-                        state.stop_reason = state.stop_reason or "callback"
+                after_step(state, U_old, callbacks, admissible)
         finally:
             for cb in callbacks:
                 cb.finalize(state)

@@ -48,9 +48,9 @@ from .timestepping import (
     SCHEMES,
     SHU_OSHER,
     Callback,
-    SolverDiverged,
     State,
     _butcher_cached,
+    after_step,
 )
 
 Array = np.ndarray
@@ -457,14 +457,7 @@ def integrate_section(
                 # about CHUNK_SECONDS per chunk (an interrupt waits for the chunk's end)
                 per_step = (time.perf_counter() - w0) / max(state.step - s0, 1)
                 n = max(1, min(chunk, int(CHUNK_SECONDS / max(per_step, 1e-9))))
-                if admissible is not None:
-                    msg = admissible(state.U)
-                    if msg:
-                        state.stop_reason = "diverged"
-                        raise SolverDiverged(f"at t = {state.t:.6g} (step {state.step}): {msg}")
-                for cb in callbacks:
-                    if cb.after_step(state, U_old):
-                        state.stop_reason = state.stop_reason or "callback"
+                after_step(state, U_old, callbacks, admissible)
         finally:
             for cb in callbacks:
                 cb.finalize(state)

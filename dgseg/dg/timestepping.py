@@ -533,6 +533,25 @@ def integrate(
     return state
 
 
+def after_step(
+    state: State,
+    U_old: Array,
+    callbacks: Sequence[Callback],
+    admissible: Callable[[Array], str] | None,
+) -> None:
+    """The end of a step of every time loop (this module's, and the compiled ones after each
+    chunk): ``admissible`` may stop the run (``SolverDiverged``), then every callback sees the
+    step (``after_step(state, U_old)``) and may stop it."""
+    if admissible is not None:
+        msg = admissible(state.U)
+        if msg:
+            state.stop_reason = "diverged"
+            raise SolverDiverged(f"at t = {state.t:.6g} (step {state.step}): {msg}")
+    for cb in callbacks:
+        if cb.after_step(state, U_old):
+            state.stop_reason = state.stop_reason or "callback"
+
+
 def _loop(
     state: State,
     t_end: float,
@@ -562,14 +581,7 @@ def _loop(
             state.step += 1
             state.rhs_evaluations += nrhs
             state.inflow_integral += inflow
-            if admissible is not None:
-                msg = admissible(state.U)
-                if msg:
-                    state.stop_reason = "diverged"
-                    raise SolverDiverged(f"at t = {state.t:.6g} (step {state.step}): {msg}")
-            for cb in callbacks:
-                if cb.after_step(state, U_old):
-                    state.stop_reason = state.stop_reason or "callback"
+            after_step(state, U_old, callbacks, admissible)
     finally:
         for cb in callbacks:
             cb.finalize(state)
