@@ -452,6 +452,22 @@ class AdaptiveRun:
     saved: list = field(default_factory=list)
 
 
+def adapt_tables(t, indicator: str) -> tuple[Array, Array, Array, Array]:
+    """The tables of the compiled adaptation for the element tables ``t``: the ``modal``
+    indicator's row (the highest Legendre mode's amplitude; zeros for ``jump`` or p = 0), the
+    restriction ``R`` and projection ``P`` matrices of ``adapt`` for the two children (offsets
+    0 and 1/2), and ``mean_rows[c]``, child c's mean from its parent's coefficients."""
+    row = (
+        np.ascontiguousarray(_legendre_rows(t.p, t)[-1])
+        if t.p > 0 and indicator == "modal"
+        else np.zeros(t.nb)
+    )
+    R = np.stack([restriction_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
+    P = np.stack([projection_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
+    mean_rows = np.ascontiguousarray(R.transpose(0, 2, 1) @ t.mean)
+    return row, R, P, mean_rows
+
+
 def run_adaptive(
     semi: AdaptiveColumn1D,
     U0: Array,
@@ -497,14 +513,7 @@ def run_adaptive(
     wqS = np.ascontiguousarray(-float(semi.S) * t.wq[:nq]) if nq else np.zeros(0)
     kind = KINDS[limiter]
     thr_c, thr_pow = (tvb_M, 2.0) if kind == 2 else (venkat_K, 3.0)
-    row = (
-        np.ascontiguousarray(_legendre_rows(t.p, t)[-1])
-        if t.p > 0 and indicator == "modal"
-        else np.zeros(t.nb)
-    )
-    R = np.stack([restriction_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
-    P = np.stack([projection_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
-    mean_rows = np.ascontiguousarray(R.transpose(0, 2, 1) @ t.mean)  # child c's mean
+    row, R, P, mean_rows = adapt_tables(t, indicator)
     lo_ok, hi_ok = (-1.0, 2.0) if limiter == "none" else (-1e-10, 1.0 + 1e-10)
     tiny = kernels.flush_tiny()
     out = AdaptiveRun(U=np.array(U0, dtype=float, order="C"), t=float(t0))

@@ -44,9 +44,9 @@ import numba
 import numpy as np
 
 from . import adaptive_stepper, kernels
-from .adapt import Tree, projection_matrix, restriction_matrix
+from .adapt import Tree
 from .adaptive_column import AdaptiveColumn1D
-from .adaptive_stepper import INDICATOR_KINDS, AdaptiveRun, _legendre_rows
+from .adaptive_stepper import INDICATOR_KINDS, AdaptiveRun, adapt_tables
 from .column_stepper import _template, _warm_python_kernels
 from .limiters import _kernel_tables
 
@@ -468,14 +468,7 @@ def run_lts(
     vq, bq, thi, tlo, params, lhi, llo, ext, fext = semi._fixed
     nq = vq.shape[0]
     wqS = np.ascontiguousarray(-float(semi.S) * t.wq[:nq]) if nq else np.zeros(0)
-    row = (
-        np.ascontiguousarray(_legendre_rows(t.p, t)[-1])
-        if t.p > 0 and indicator == "modal"
-        else np.zeros(t.nb)
-    )
-    R = np.stack([restriction_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
-    P = np.stack([projection_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
-    mean_rows = np.ascontiguousarray(R.transpose(0, 2, 1) @ t.mean)
+    row, R, P, mean_rows = adapt_tables(t, indicator)
     macro = (t_end - t0) / math.ceil((t_end - t0) / (dt_max * 2**K) * (1.0 - 1e-12))
     dt = macro / 2**K
     if adapt and not directed and 2**K * dt * semi.wave_speed > buffer * semi.h_min * (1.0 + 1e-12):
