@@ -55,7 +55,7 @@ import numpy as np
 from . import kernels
 from .adapt import Tree, projection_matrix, restriction_matrix
 from .adaptive_column import AdaptiveColumn1D, _legendre_rows
-from .column_stepper import KINDS, _template, _warm_python_kernels, serial_kernels
+from .column_stepper import KINDS, _stages, _template, _warm_python_kernels, serial_kernels
 from .limiters import _kernel_tables
 from .tables import cfl_coefficient
 from .timestepping import SHU_OSHER
@@ -297,7 +297,6 @@ def _run(
     """
     nb = U.shape[1]
     nq = Vq.shape[0]
-    nst = c0s.shape[0]
     steps = 0
     adaptations = 0
     nmax = lv.size
@@ -353,33 +352,11 @@ def _run(
         if t + dts < t_stop and t_stop - (t + dts) < 1e-9 * dt:
             dts = t_stop - t
         Uprev[:, :] = U
-        Ui = U
-        out = A
-        for s in range(nst):
-            _volume(Ui, L, Vq, Bq, cq, Thi, Tlo, params, top, bot)
-            _faces(L, top, bot, Lhi, Llo, Sf, params, ext, Fext)
-            for j in range(n):
-                w = inv_h[j]
-                for b in range(nb):
-                    L[j, b] *= w
-            if flush:
-                _stage_flush(
-                    out.reshape(-1), Uprev.reshape(-1), Ui.reshape(-1), L.reshape(-1),
-                    c0s[s], c1s[s], dts, tiny,
-                )  # fmt: skip
-            else:
-                _stage(
-                    out.reshape(-1), Uprev.reshape(-1), Ui.reshape(-1), L.reshape(-1),
-                    c0s[s], c1s[s], dts,
-                )  # fmt: skip
-            if p > 0 and kind > 0:
-                if kind == 2:
-                    _tvb(out, mean, slope, one, lin, thr, m)
-                elif kind == 3:
-                    _venkat(out, mean, slope, one, thr, m)
-                _bounds(out, Vc, mean, one, vcmax, 0.0, 1.0)
-            Ui = out
-            out = B if out is A else A
+        Ui = _stages(
+            U, Uprev, L, A, B, top, bot, m, (Vq, Bq, cq, Thi, Tlo, params),
+            (Lhi, Llo, Sf, params, ext, Fext), True, inv_h, c0s, c1s, dts,
+            flush, tiny, kind, p, thr, Vc, mean, one, vcmax, slope, lin,
+        )  # fmt: skip
         U = Ui.copy()
         t_new = t + dts
         t = t_stop if abs(t_new - t_stop) <= 1e-12 * max(1.0, t_stop) else t_new
@@ -432,6 +409,8 @@ def _compiled(semi):
         jit = numba.njit(cache=True, error_model="numpy")
         for name in ("_marks", "_split", "_adapt_tree", "_transfer"):
             g[name] = jit(kernels._copy(globals()[name], g, tag))
+        # column_stepper's stages, compiled here under another cache name
+        g["_stages"] = jit(kernels._copy(_stages, g, tag + "_adaptive"))
         _COMPILED[tag] = jit(kernels._copy(_run, g, tag))
     return _COMPILED[tag]
 

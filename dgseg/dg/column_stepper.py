@@ -79,6 +79,48 @@ def _template(*args):
 _volume = _faces = _stage = _stage_flush = _bounds = _tvb = _venkat = _template
 
 
+def _stages(
+    U, Uprev, L, A, B, top, bot, m, kvol, kface, scale_rows, inv_h, c0s, c1s, dt,
+    flush, tiny, kind, p, thr, Vc, mean, one, vcmax, slope, lin,
+):  # fmt: skip
+    """The stages of one Shu-Osher step from ``U`` (``Uprev`` holds it too), the stages
+    ``timestepping.ssp_step`` takes: RHS (``_volume``, ``_faces``, rows scaled by ``inv_h``
+    if ``scale_rows``), stage update, stage limiter; returns the new state (``A`` or ``B``,
+    or ``U`` if there are no stages).  Shared by :func:`_chunk` and the adaptive and LTS
+    loops, each compiled with its own kernels bound (``serial_kernels``)."""
+    nz, nb = U.shape
+    Ui = U
+    out = A
+    for s in range(c0s.shape[0]):
+        _volume(Ui, L, kvol[0], kvol[1], kvol[2], kvol[3], kvol[4], kvol[5], top, bot)
+        _faces(L, top, bot, kface[0], kface[1], kface[2], kface[3], kface[4], kface[5])
+        if scale_rows:
+            for j in range(nz):
+                w = inv_h[j]
+                for b in range(nb):
+                    L[j, b] *= w
+        args_out = out.reshape(-1)
+        if flush:
+            _stage_flush(
+                args_out, Uprev.reshape(-1), Ui.reshape(-1), L.reshape(-1),
+                c0s[s], c1s[s], dt, tiny,
+            )  # fmt: skip
+        else:
+            _stage(
+                args_out, Uprev.reshape(-1), Ui.reshape(-1), L.reshape(-1),
+                c0s[s], c1s[s], dt,
+            )  # fmt: skip
+        if p > 0 and kind > 0:
+            if kind == 2:
+                _tvb(out, mean, slope, one, lin, thr, m)
+            elif kind == 3:
+                _venkat(out, mean, slope, one, thr, m)
+            _bounds(out, Vc, mean, one, vcmax, 0.0, 1.0)
+        Ui = out
+        out = B if out is A else A
+    return Ui
+
+
 def _chunk(
     U, Uprev, t, t_end, t_stop, dt_max, max_steps, c0s, c1s, flush,
     kvol, kface, scale_rows, inv_h,
@@ -99,7 +141,6 @@ def _chunk(
     top = np.empty(nz)
     bot = np.empty(nz)
     m = np.empty(nz)
-    nst = c0s.shape[0]
     steps = 0
     dt = 0.0
     reason = 0
@@ -115,35 +156,10 @@ def _chunk(
         if t + dt < t_stop and t_stop - (t + dt) < 1e-9 * dt_max:
             dt = t_stop - t
         Uprev[:, :] = U
-        Ui = U
-        out = A
-        for s in range(nst):
-            _volume(Ui, L, kvol[0], kvol[1], kvol[2], kvol[3], kvol[4], kvol[5], top, bot)
-            _faces(L, top, bot, kface[0], kface[1], kface[2], kface[3], kface[4], kface[5])
-            if scale_rows:
-                for j in range(nz):
-                    w = inv_h[j]
-                    for b in range(nb):
-                        L[j, b] *= w
-            args_out = out.reshape(-1)
-            if flush:
-                _stage_flush(
-                    args_out, Uprev.reshape(-1), Ui.reshape(-1), L.reshape(-1),
-                    c0s[s], c1s[s], dt, tiny,
-                )  # fmt: skip
-            else:
-                _stage(
-                    args_out, Uprev.reshape(-1), Ui.reshape(-1), L.reshape(-1),
-                    c0s[s], c1s[s], dt,
-                )  # fmt: skip
-            if p > 0 and kind > 0:
-                if kind == 2:
-                    _tvb(out, mean, slope, one, lin, thr, m)
-                elif kind == 3:
-                    _venkat(out, mean, slope, one, thr, m)
-                _bounds(out, Vc, mean, one, vcmax, 0.0, 1.0)
-            Ui = out
-            out = B if out is A else A
+        Ui = _stages(
+            U, Uprev, L, A, B, top, bot, m, kvol, kface, scale_rows, inv_h, c0s, c1s, dt,
+            flush, tiny, kind, p, thr, Vc, mean, one, vcmax, slope, lin,
+        )  # fmt: skip
         Uf[:] = Ui.reshape(-1)
         t_new = t + dt
         t = t_stop if abs(t_new - t_stop) <= 1e-12 * max(1.0, t_stop) else t_new
@@ -245,8 +261,9 @@ def _compiled(semi):
     if tag not in _COMPILED:
         g = dict(globals())
         g.update(serial_kernels(fk))
-        f = kernels._copy(_chunk, g, tag)
-        _COMPILED[tag] = numba.njit(cache=True, error_model="numpy")(f)
+        jit = numba.njit(cache=True, error_model="numpy")
+        g["_stages"] = jit(kernels._copy(_stages, g, tag))
+        _COMPILED[tag] = jit(kernels._copy(_chunk, g, tag))
     return _COMPILED[tag]
 
 
