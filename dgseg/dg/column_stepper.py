@@ -86,8 +86,8 @@ def _stages(
     """The stages of one Shu-Osher step from ``U`` (``Uprev`` holds it too), the stages
     ``timestepping.ssp_step`` takes: RHS (``_volume``, ``_faces``, rows scaled by ``inv_h``
     if ``scale_rows``), stage update, stage limiter; returns the new state (``A`` or ``B``,
-    or ``U`` if there are no stages).  Shared by :func:`_chunk` and the adaptive and LTS
-    loops, each compiled with its own kernels bound (``serial_kernels``)."""
+    or ``U`` if there are no stages).  Shared by :func:`_chunk` and ``adaptive_stepper._run``,
+    each compiled with its own kernels bound (``serial_kernels``)."""
     nz, nb = U.shape
     Ui = U
     out = A
