@@ -283,6 +283,25 @@ def _transfer(U, src, kind, R, P, p, mean, one, mean_rows):
     return V
 
 
+def _adapt_step(U, lv, ix, marks, max_level, R, P, p, mean, one, mean_rows, Vc, vcmax):
+    """One adaptation of the compiled loops (:func:`_run`, ``lts_column._run``): the new tree
+    from ``marks`` (:func:`_adapt_tree`) and, if it differs, the transferred state with the
+    bounds limiter on every element (module docstring); ``(U, lv, ix, changed)``."""
+    nlv, nix, src, knd = _adapt_tree(lv, ix, marks, max_level)
+    changed = nlv.size != lv.size
+    if not changed:
+        for j in range(nlv.size):
+            if nlv[j] != lv[j] or nix[j] != ix[j]:
+                changed = True
+                break
+    if not changed:
+        return U, lv, ix, False
+    V = _transfer(U, src, knd, R, P, p, mean, one, mean_rows)
+    if p > 0:
+        _bounds(V, Vc, mean, one, vcmax, 0.0, 1.0)
+    return V, nlv, nix, True
+
+
 def _run(
     U, lv, ix, nz, max_level, t, t_end, t_stop, dt, c0s, c1s, flush, tiny,
     Vq, Bq, wqS, Thi, Tlo, params, Lhi, Llo, S, ext, Fext,
@@ -378,20 +397,10 @@ def _run(
             break
         if every > 0 and int(np.rint(t / dt)) % every == 0:
             marks = _marks(U, mean, row, ind_kind, refine, coarsen, buffer, lv, nz, kink)
-            nlv, nix, src, knd = _adapt_tree(lv, ix, marks, max_level)
-            changed = nlv.size != lv.size
-            if not changed:
-                for j in range(nlv.size):
-                    if nlv[j] != lv[j] or nix[j] != ix[j]:
-                        changed = True
-                        break
+            U, lv, ix, changed = _adapt_step(
+                U, lv, ix, marks, max_level, R, P, p, mean, one, mean_rows, Vc, vcmax
+            )
             if changed:
-                V = _transfer(U, src, knd, R, P, p, mean, one, mean_rows)
-                if p > 0:
-                    _bounds(V, Vc, mean, one, vcmax, 0.0, 1.0)
-                U = V
-                lv = nlv
-                ix = nix
                 rebuild = True
             adaptations += 1
     return U, lv, ix, t, steps, adaptations, nmax, reason
@@ -407,7 +416,7 @@ def _compiled(semi):
         g = dict(globals())
         g.update(serial_kernels(fk))
         jit = numba.njit(cache=True, error_model="numpy")
-        for name in ("_marks", "_split", "_adapt_tree", "_transfer"):
+        for name in ("_marks", "_split", "_adapt_tree", "_transfer", "_adapt_step"):
             g[name] = jit(kernels._copy(globals()[name], g, tag))
         # column_stepper's stages, compiled here under another cache name
         g["_stages"] = jit(kernels._copy(_stages, g, tag + "_adaptive"))

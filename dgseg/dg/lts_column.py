@@ -53,7 +53,7 @@ from .limiters import _kernel_tables
 Array = np.ndarray
 
 # bound per flux law by _compiled
-_F = _godunov = _bounds = _marks = _adapt_tree = _transfer = _template
+_F = _godunov = _bounds = _marks = _adapt_tree = _transfer = _adapt_step = _template
 
 B3 = (1.0 / 6.0, 1.0 / 6.0, 2.0 / 3.0)  # ssprk3 Butcher weights
 C3 = (0.0, 1.0, 0.5)  # ssprk3 stage times
@@ -379,20 +379,11 @@ def _run(U, lv, ix, nz, L, K, t, t_end, dt, Vq, Bq, wqS, Thi, Tlo, Lhi, Llo, par
                                         kink_level, macro, S, params)  # fmt: skip
             else:
                 marks = _marks(U, mean, row, ind_kind, refine, coarsen, buffer, lv, nz, kink)
-            nlv, nix, src, knd = _adapt_tree(lv, ix, marks, L)
-            changed = nlv.size != lv.size
-            if not changed:
-                for j in range(nlv.size):
-                    if nlv[j] != lv[j]:
-                        changed = True
-                        break
+            # equal levels in z order are equal leaves: the check on ix too changes nothing
+            U, lv, ix, changed = _adapt_step(
+                U, lv, ix, marks, L, R, P, p, mean, one, mean_rows, Vc, vcmax
+            )
             if changed:
-                V = _transfer(U, src, knd, R, P, p, mean, one, mean_rows)
-                if p > 0:
-                    _bounds(V, Vc, mean, one, vcmax, 0.0, 1.0)
-                U = V
-                lv = nlv
-                ix = nix
                 nmax = max(nmax, lv.size)
             adaptations += 1
     return U, lv, ix, t, steps, work, adaptations, nmax, reason
@@ -419,7 +410,7 @@ def _compiled(semi):
         jit = numba.njit(cache=True, error_model="numpy")
         ag = dict(vars(adaptive_stepper))  # the adaptation of adaptive_stepper, compiled here
         ag["_bounds"] = kernels.bounds_kernel.serial
-        for name in ("_split", "_marks", "_adapt_tree", "_transfer"):
+        for name in ("_split", "_marks", "_adapt_tree", "_transfer", "_adapt_step"):
             ag[name] = jit(kernels._copy(getattr(adaptive_stepper, name), ag, tag + "_lts"))
             g[name] = ag[name]
         for name in ("_rhs_group", "_bounds_rows", "_macro", "_marks_directed"):
