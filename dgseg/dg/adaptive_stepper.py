@@ -55,7 +55,7 @@ import numpy as np
 from . import kernels
 from .adapt import Tree, projection_matrix, restriction_matrix
 from .adaptive_column import AdaptiveColumn1D, _legendre_rows
-from .column_stepper import KINDS, _template, _warm_python_kernels
+from .column_stepper import KINDS, _stages, _template, _warm_python_kernels, serial_kernels
 from .limiters import _kernel_tables
 from .tables import cfl_coefficient
 from .timestepping import SHU_OSHER
@@ -283,6 +283,25 @@ def _transfer(U, src, kind, R, P, p, mean, one, mean_rows):
     return V
 
 
+def _adapt_step(U, lv, ix, marks, max_level, R, P, p, mean, one, mean_rows, Vc, vcmax):
+    """One adaptation of the compiled loops (:func:`_run`, ``lts_column._run``): the new tree
+    from ``marks`` (:func:`_adapt_tree`) and, if it differs, the transferred state with the
+    bounds limiter on every element (module docstring); ``(U, lv, ix, changed)``."""
+    nlv, nix, src, knd = _adapt_tree(lv, ix, marks, max_level)
+    changed = nlv.size != lv.size
+    if not changed:
+        for j in range(nlv.size):
+            if nlv[j] != lv[j] or nix[j] != ix[j]:
+                changed = True
+                break
+    if not changed:
+        return U, lv, ix, False
+    V = _transfer(U, src, knd, R, P, p, mean, one, mean_rows)
+    if p > 0:
+        _bounds(V, Vc, mean, one, vcmax, 0.0, 1.0)
+    return V, nlv, nix, True
+
+
 def _run(
     U, lv, ix, nz, max_level, t, t_end, t_stop, dt, c0s, c1s, flush, tiny,
     Vq, Bq, wqS, Thi, Tlo, params, Lhi, Llo, S, ext, Fext,
@@ -297,7 +316,6 @@ def _run(
     """
     nb = U.shape[1]
     nq = Vq.shape[0]
-    nst = c0s.shape[0]
     steps = 0
     adaptations = 0
     nmax = lv.size
@@ -353,33 +371,11 @@ def _run(
         if t + dts < t_stop and t_stop - (t + dts) < 1e-9 * dt:
             dts = t_stop - t
         Uprev[:, :] = U
-        Ui = U
-        out = A
-        for s in range(nst):
-            _volume(Ui, L, Vq, Bq, cq, Thi, Tlo, params, top, bot)
-            _faces(L, top, bot, Lhi, Llo, Sf, params, ext, Fext)
-            for j in range(n):
-                w = inv_h[j]
-                for b in range(nb):
-                    L[j, b] *= w
-            if flush:
-                _stage_flush(
-                    out.reshape(-1), Uprev.reshape(-1), Ui.reshape(-1), L.reshape(-1),
-                    c0s[s], c1s[s], dts, tiny,
-                )  # fmt: skip
-            else:
-                _stage(
-                    out.reshape(-1), Uprev.reshape(-1), Ui.reshape(-1), L.reshape(-1),
-                    c0s[s], c1s[s], dts,
-                )  # fmt: skip
-            if p > 0 and kind > 0:
-                if kind == 2:
-                    _tvb(out, mean, slope, one, lin, thr, m)
-                elif kind == 3:
-                    _venkat(out, mean, slope, one, thr, m)
-                _bounds(out, Vc, mean, one, vcmax, 0.0, 1.0)
-            Ui = out
-            out = B if out is A else A
+        Ui = _stages(
+            U, Uprev, L, A, B, top, bot, m, (Vq, Bq, cq, Thi, Tlo, params),
+            (Lhi, Llo, Sf, params, ext, Fext), True, inv_h, c0s, c1s, dts,
+            flush, tiny, kind, p, thr, Vc, mean, one, vcmax, slope, lin,
+        )  # fmt: skip
         U = Ui.copy()
         t_new = t + dts
         t = t_stop if abs(t_new - t_stop) <= 1e-12 * max(1.0, t_stop) else t_new
@@ -401,20 +397,10 @@ def _run(
             break
         if every > 0 and int(np.rint(t / dt)) % every == 0:
             marks = _marks(U, mean, row, ind_kind, refine, coarsen, buffer, lv, nz, kink)
-            nlv, nix, src, knd = _adapt_tree(lv, ix, marks, max_level)
-            changed = nlv.size != lv.size
-            if not changed:
-                for j in range(nlv.size):
-                    if nlv[j] != lv[j] or nix[j] != ix[j]:
-                        changed = True
-                        break
+            U, lv, ix, changed = _adapt_step(
+                U, lv, ix, marks, max_level, R, P, p, mean, one, mean_rows, Vc, vcmax
+            )
             if changed:
-                V = _transfer(U, src, knd, R, P, p, mean, one, mean_rows)
-                if p > 0:
-                    _bounds(V, Vc, mean, one, vcmax, 0.0, 1.0)
-                U = V
-                lv = nlv
-                ix = nix
                 rebuild = True
             adaptations += 1
     return U, lv, ix, t, steps, adaptations, nmax, reason
@@ -428,18 +414,12 @@ def _compiled(semi):
     tag = fk.tag
     if tag not in _COMPILED:
         g = dict(globals())
-        g.update(
-            _volume=fk.volume_1d.serial,
-            _faces=fk.faces_1d.serial,
-            _stage=kernels.stage_update.serial,
-            _stage_flush=kernels.stage_update_flush.serial,
-            _bounds=kernels.bounds_kernel.serial,
-            _tvb=kernels.tvb_1d_kernel.serial,
-            _venkat=kernels.venkat_1d_kernel.serial,
-        )
+        g.update(serial_kernels(fk))
         jit = numba.njit(cache=True, error_model="numpy")
-        for name in ("_marks", "_split", "_adapt_tree", "_transfer"):
+        for name in ("_marks", "_split", "_adapt_tree", "_transfer", "_adapt_step"):
             g[name] = jit(kernels._copy(globals()[name], g, tag))
+        # column_stepper's stages, compiled here under another cache name
+        g["_stages"] = jit(kernels._copy(_stages, g, tag + "_adaptive"))
         _COMPILED[tag] = jit(kernels._copy(_run, g, tag))
     return _COMPILED[tag]
 
@@ -458,6 +438,22 @@ class AdaptiveRun:
     dofs_max: int = 0
     stop_reason: str = ""
     saved: list = field(default_factory=list)
+
+
+def adapt_tables(t, indicator: str) -> tuple[Array, Array, Array, Array]:
+    """The tables of the compiled adaptation for the element tables ``t``: the ``modal``
+    indicator's row (the highest Legendre mode's amplitude; zeros for ``jump`` or p = 0), the
+    restriction ``R`` and projection ``P`` matrices of ``adapt`` for the two children (offsets
+    0 and 1/2), and ``mean_rows[c]``, child c's mean from its parent's coefficients."""
+    row = (
+        np.ascontiguousarray(_legendre_rows(t.p, t)[-1])
+        if t.p > 0 and indicator == "modal"
+        else np.zeros(t.nb)
+    )
+    R = np.stack([restriction_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
+    P = np.stack([projection_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
+    mean_rows = np.ascontiguousarray(R.transpose(0, 2, 1) @ t.mean)
+    return row, R, P, mean_rows
 
 
 def run_adaptive(
@@ -505,14 +501,7 @@ def run_adaptive(
     wqS = np.ascontiguousarray(-float(semi.S) * t.wq[:nq]) if nq else np.zeros(0)
     kind = KINDS[limiter]
     thr_c, thr_pow = (tvb_M, 2.0) if kind == 2 else (venkat_K, 3.0)
-    row = (
-        np.ascontiguousarray(_legendre_rows(t.p, t)[-1])
-        if t.p > 0 and indicator == "modal"
-        else np.zeros(t.nb)
-    )
-    R = np.stack([restriction_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
-    P = np.stack([projection_matrix(1, t.p, (o,), 0.5) for o in (0.0, 0.5)])
-    mean_rows = np.ascontiguousarray(R.transpose(0, 2, 1) @ t.mean)  # child c's mean
+    row, R, P, mean_rows = adapt_tables(t, indicator)
     lo_ok, hi_ok = (-1.0, 2.0) if limiter == "none" else (-1e-10, 1.0 + 1e-10)
     tiny = kernels.flush_tiny()
     out = AdaptiveRun(U=np.array(U0, dtype=float, order="C"), t=float(t0))
