@@ -51,7 +51,7 @@ from . import kernels
 from .adaptive_column import AdaptiveColumn1D
 from .limiters import _kernel_tables
 from .semidiscretisation import Column1D
-from .timestepping import SHU_OSHER, Callback, State, after_step
+from .timestepping import SHU_OSHER, Callback, State, after_step, callbacks_running
 
 Array = np.ndarray
 
@@ -419,32 +419,22 @@ def integrate(
     act; ``max_steps`` caps a chunk (default: about :data:`CHUNK_WORK` DOF-steps).
     """
     state = State(U=U0.copy(), t=t0)
-    try:
-        for cb in callbacks:
-            cb.initialize(state)
-        try:
-            while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
-                interrupt.check()
-                t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
-                cap = max_steps or max(1, CHUNK_WORK // max(stepper.semi.ndofs, 1))
-                U, U_old, t, dt, n, _ = stepper.chunk(
-                    state.U, state.t, t_end, t_stop, dt_max, cap,
-                    steady_tol=steady_tol, mass0=mass0, inflow=inflow_before,
-                    balance_tol=balance_tol, adapt_every=adapt_every, adapt_dt=adapt_dt,
-                )  # fmt: skip
-                if n == 0:  # t_stop already reached (cannot happen: the loop's own guard)
-                    break
-                state.U, state.t, state.dt = U, t, dt
-                state.step += n
-                state.rhs_evaluations += n * stepper.nstages
-                after_step(state, U_old, callbacks, admissible)
-        finally:
-            for cb in callbacks:
-                cb.finalize(state)
-    except Exception as e:
-        if interrupt.pending() is not None:
-            raise interrupt.stop() from e
-        raise
+    with callbacks_running(state, callbacks):
+        while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
+            interrupt.check()
+            t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
+            cap = max_steps or max(1, CHUNK_WORK // max(stepper.semi.ndofs, 1))
+            U, U_old, t, dt, n, _ = stepper.chunk(
+                state.U, state.t, t_end, t_stop, dt_max, cap,
+                steady_tol=steady_tol, mass0=mass0, inflow=inflow_before,
+                balance_tol=balance_tol, adapt_every=adapt_every, adapt_dt=adapt_dt,
+            )  # fmt: skip
+            if n == 0:  # t_stop already reached (cannot happen: the loop's own guard)
+                break
+            state.U, state.t, state.dt = U, t, dt
+            state.step += n
+            state.rhs_evaluations += n * stepper.nstages
+            after_step(state, U_old, callbacks, admissible)
     return state
 
 

@@ -51,6 +51,7 @@ from .timestepping import (
     State,
     _butcher_cached,
     after_step,
+    callbacks_running,
 )
 
 Array = np.ndarray
@@ -445,24 +446,14 @@ def integrate_section(
             balance = (cb.mass0, cb.inflow_before, cb.tol)
     state = State(U=U0.copy(), t=t0)
     n = chunk
-    try:
-        for cb in callbacks:
-            cb.initialize(state)
-        try:
-            while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
-                interrupt.check()
-                t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
-                w0, s0 = time.perf_counter(), state.step
-                U_old, _ = stepper.advance(state, t_stop, t_end, dt_max, n, steady_tol, balance)
-                # about CHUNK_SECONDS per chunk (an interrupt waits for the chunk's end)
-                per_step = (time.perf_counter() - w0) / max(state.step - s0, 1)
-                n = max(1, min(chunk, int(CHUNK_SECONDS / max(per_step, 1e-9))))
-                after_step(state, U_old, callbacks, admissible)
-        finally:
-            for cb in callbacks:
-                cb.finalize(state)
-    except Exception as e:
-        if interrupt.pending() is not None:
-            raise interrupt.stop() from e
-        raise
+    with callbacks_running(state, callbacks):
+        while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
+            interrupt.check()
+            t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
+            w0, s0 = time.perf_counter(), state.step
+            U_old, _ = stepper.advance(state, t_stop, t_end, dt_max, n, steady_tol, balance)
+            # about CHUNK_SECONDS per chunk (an interrupt waits for the chunk's end)
+            per_step = (time.perf_counter() - w0) / max(state.step - s0, 1)
+            n = max(1, min(chunk, int(CHUNK_SECONDS / max(per_step, 1e-9))))
+            after_step(state, U_old, callbacks, admissible)
     return state

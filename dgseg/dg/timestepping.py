@@ -38,7 +38,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -516,21 +517,36 @@ def integrate(
     error on the first step) is re-raised as that stop.
     """
     state = State(U=U0.copy(), t=t0)
+    if step is None:
+
+        def step(U: Array, dt: float) -> tuple[Array, float, int]:
+            U_new, inflow, nrhs, _ = ssp_step(U, dt, rhs, limit, scheme, backend)
+            return U_new, inflow, nrhs
+
+    with callbacks_running(state, callbacks):
+        _loop(state, t_end, dt_max, step, callbacks, admissible, step_size)
+    return state
+
+
+@contextmanager
+def callbacks_running(state: State, callbacks: Sequence[Callback]) -> Iterator[State]:
+    """Around every stepping loop (this module's and the compiled ones of ``column_stepper``,
+    ``section_stepper`` and ``runs/adapt_stepping``): the callbacks are initialized, then
+    finalized however the loop ends (so nothing saved is lost), and an exception raised after a
+    SIGINT/SIGTERM that :mod:`dgseg.interrupt` recorded (numba's compiler may wrap the interrupt
+    in its own error) is re-raised as that stop."""
     try:
         for cb in callbacks:
             cb.initialize(state)
-        if step is None:
-
-            def step(U: Array, dt: float) -> tuple[Array, float, int]:
-                U_new, inflow, nrhs, _ = ssp_step(U, dt, rhs, limit, scheme, backend)
-                return U_new, inflow, nrhs
-
-        _loop(state, t_end, dt_max, step, callbacks, admissible, step_size)
+        try:
+            yield state
+        finally:
+            for cb in callbacks:
+                cb.finalize(state)
     except Exception as e:
         if interrupt.pending() is not None:
             raise interrupt.stop() from e
         raise
-    return state
 
 
 def after_step(
@@ -561,30 +577,26 @@ def _loop(
     admissible: Callable[[Array], str] | None,
     step_size: Callable[[Array, float], float] | None = None,
 ) -> None:
-    """The stepping loop of :func:`integrate`; the callbacks are finalized however it ends."""
-    try:
-        while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
-            interrupt.check()  # a step boundary: a stop whose first raise was lost ends here
-            t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
-            if step_size is not None:
-                dt_max = step_size(state.U, state.t)
-            dt = min(dt_max, t_stop - state.t)
-            # do not leave a sliver of a step before an output time
-            if state.t + dt < t_stop and t_stop - (state.t + dt) < 1e-9 * dt_max:
-                dt = t_stop - state.t
-            U_old = state.U
-            state.U, inflow, nrhs = step(U_old, dt)
-            state.t = (
-                t_stop if abs(state.t + dt - t_stop) <= 1e-12 * max(1.0, t_stop) else (state.t + dt)
-            )
-            state.dt = dt
-            state.step += 1
-            state.rhs_evaluations += nrhs
-            state.inflow_integral += inflow
-            after_step(state, U_old, callbacks, admissible)
-    finally:
-        for cb in callbacks:
-            cb.finalize(state)
+    """The stepping loop of :func:`integrate` (inside :func:`callbacks_running`)."""
+    while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
+        interrupt.check()  # a step boundary: a stop whose first raise was lost ends here
+        t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
+        if step_size is not None:
+            dt_max = step_size(state.U, state.t)
+        dt = min(dt_max, t_stop - state.t)
+        # do not leave a sliver of a step before an output time
+        if state.t + dt < t_stop and t_stop - (state.t + dt) < 1e-9 * dt_max:
+            dt = t_stop - state.t
+        U_old = state.U
+        state.U, inflow, nrhs = step(U_old, dt)
+        state.t = (
+            t_stop if abs(state.t + dt - t_stop) <= 1e-12 * max(1.0, t_stop) else (state.t + dt)
+        )
+        state.dt = dt
+        state.step += 1
+        state.rhs_evaluations += nrhs
+        state.inflow_integral += inflow
+        after_step(state, U_old, callbacks, admissible)
 
 
 class AlignedLocalStep:

@@ -38,7 +38,7 @@ from .. import interrupt
 from ..case import Case
 from ..dg.adaptive_stepper import KINDS, run_adaptive
 from ..dg.lts_column import run_lts
-from ..dg.timestepping import SHU_OSHER, Callback, SolverDiverged, State
+from ..dg.timestepping import SHU_OSHER, Callback, SolverDiverged, State, callbacks_running
 from ..errors import CaseError
 
 Array = np.ndarray
@@ -137,51 +137,41 @@ def integrate_adaptive(
         # a wave may cross at most `buffer` smallest elements per macro step of 2^K steps
         cross = 2**K * dt * semi.wave_speed / semi.h_min
         buffer = max(1, math.ceil(cross * (1.0 - 1e-12)))
-    try:
-        for cb in callbacks:
-            cb.initialize(state)
-        try:
-            while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
-                interrupt.check()
-                t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
-                U_old = state.U
-                if a.stepping == "local":
-                    out = run_lts(
-                        semi, state.U, state.t, t_stop, dt, K=K, limiter=sv.limiter,
-                        indicator=a.indicator, refine=a.refine, coarsen=a.coarsen,
-                        buffer=buffer, kink=a.kink, directed=directed, kink_level=kink_level,
-                    )  # fmt: skip
-                    state.dt = (out.t - state.t) / max(out.steps * 2**K, 1)
-                else:
-                    out = run_adaptive(
-                        semi, state.U, state.t, t_stop, dt, limiter=sv.limiter,
-                        tvb_M=sv.tvb_M, venkat_K=sv.venkat_K, scheme=sv.integrator,
-                        indicator=a.indicator, refine=a.refine, coarsen=a.coarsen,
-                        every=a.every, buffer=buffer, max_steps=CHUNK_STEPS, kink=a.kink,
-                    )  # fmt: skip
-                    state.dt = dt
-                if out.steps == 0:
-                    break
-                state.U, state.t = out.U, out.t
-                state.step += out.steps
-                state.rhs_evaluations += out.rhs_evaluations
-                counts.adaptations += out.adaptations
-                counts.dofs_max = max(counts.dofs_max, out.dofs_max)
-                msg = admissible(state.U) if admissible is not None else ""
-                if out.stop_reason == "diverged" or msg:
-                    state.stop_reason = "diverged"
-                    why = msg or "a cell mean left [0, 1]"
-                    raise SolverDiverged(f"at t = {state.t:.6g} (step {state.step}): {why}")
-                if U_old.shape != state.U.shape:
-                    U_old = state.U  # the mesh changed: no earlier state on this mesh
-                for cb in callbacks:
-                    if cb.after_step(state, U_old):
-                        state.stop_reason = state.stop_reason or "callback"
-        finally:
+    with callbacks_running(state, callbacks):
+        while state.t < t_end * (1.0 - 1e-14) and not state.stop_reason:
+            interrupt.check()
+            t_stop = min([t_end] + [cb.next_time(state) for cb in callbacks])
+            U_old = state.U
+            if a.stepping == "local":
+                out = run_lts(
+                    semi, state.U, state.t, t_stop, dt, K=K, limiter=sv.limiter,
+                    indicator=a.indicator, refine=a.refine, coarsen=a.coarsen,
+                    buffer=buffer, kink=a.kink, directed=directed, kink_level=kink_level,
+                )  # fmt: skip
+                state.dt = (out.t - state.t) / max(out.steps * 2**K, 1)
+            else:
+                out = run_adaptive(
+                    semi, state.U, state.t, t_stop, dt, limiter=sv.limiter,
+                    tvb_M=sv.tvb_M, venkat_K=sv.venkat_K, scheme=sv.integrator,
+                    indicator=a.indicator, refine=a.refine, coarsen=a.coarsen,
+                    every=a.every, buffer=buffer, max_steps=CHUNK_STEPS, kink=a.kink,
+                )  # fmt: skip
+                state.dt = dt
+            if out.steps == 0:
+                break
+            state.U, state.t = out.U, out.t
+            state.step += out.steps
+            state.rhs_evaluations += out.rhs_evaluations
+            counts.adaptations += out.adaptations
+            counts.dofs_max = max(counts.dofs_max, out.dofs_max)
+            msg = admissible(state.U) if admissible is not None else ""
+            if out.stop_reason == "diverged" or msg:
+                state.stop_reason = "diverged"
+                why = msg or "a cell mean left [0, 1]"
+                raise SolverDiverged(f"at t = {state.t:.6g} (step {state.step}): {why}")
+            if U_old.shape != state.U.shape:
+                U_old = state.U  # the mesh changed: no earlier state on this mesh
             for cb in callbacks:
-                cb.finalize(state)
-    except Exception as e:
-        if interrupt.pending() is not None:
-            raise interrupt.stop() from e
-        raise
+                if cb.after_step(state, U_old):
+                    state.stop_reason = state.stop_reason or "callback"
     return state
