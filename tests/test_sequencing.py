@@ -83,6 +83,34 @@ def test_sequenced_run_reaches_the_steady_state_of_the_plain_run():
     assert seq["elements_max"] <= plain["elements_max"]
 
 
+def test_levels_above_the_start_keep_a_band_of_one_neighbour(monkeypatch):
+    """At p = 0 with ``ssprk10_2`` (a 9x step: ``band_for`` gives a band of several elements)
+    the levels above the start refine one face neighbour around the marked elements only
+    (``dg/sequencing.py``: they start at a steady state, the shocks stand still), and the
+    steady state is still that of the run without sequencing: L1 to 1% relative (measured
+    0.25% at levels 4: the narrower strip of finest elements along the shocks; 0.1% at levels
+    3, 0.6% at 6, about 3e-5 absolute at each), on fewer than two thirds of its elements
+    (measured 2801 against 6428)."""
+    changes = dict(
+        mesh__levels=4, solver__order=0, solver__limiter="bounds", solver__integrator="ssprk10_2"
+    )
+    bands = {}
+    adapt = AdaptiveSection2D.adapt
+
+    def seen(self, marks, U):
+        bands.setdefault(self.levels, set()).add(self.band)
+        return adapt(self, marks, U)
+
+    plain = dgseg.run(slipping(**changes), write=False).summary
+    monkeypatch.setattr(AdaptiveSection2D, "adapt", seen)
+    seq = dgseg.run(slipping(adapt__sequence=True, **changes), write=False).summary
+    assert seq["steady"] and plain["steady"]
+    assert min(bands[0]) > 1  # the wave-speed band on the start level
+    assert all(bands[lv] == {1} for lv in (1, 2, 3, 4)), bands
+    assert abs(seq["l1_error"] - plain["l1_error"]) < 1e-2 * plain["l1_error"]
+    assert seq["elements_final"] < 2 / 3 * plain["elements_final"]
+
+
 def test_restart_resumes_on_the_saved_level(tmp_path):
     """A sequenced run stopped at t = 1.75 (on level 1: raised at t ~ 1.55, level 2 comes at
     t ~ 1.92) and restarted gives the straight run's coefficients, mesh and level history."""

@@ -190,12 +190,80 @@ def rhs_section_tree(
     return inflow
 
 
+def rhs_section_tree_p0(
+    U, out, acc, T0, L0, inv_measure, xl, xh, ax, bx, zl, zh, bz, wz, hl, hh, haxis, hax, hbx,
+    hb, hw, west, ap_w, am_w, g_w, kind_w, east, ap_e, am_e, g_e, kind_e, use_z,
+    params, ext, Fext,
+):  # fmt: skip
+    """:func:`rhs_section_tree` at p = 0 (Godunov's finite-volume scheme on the leaves): dU/dt
+    into ``out`` (elements, 1); returns the inflow rate.
+
+    With one constant basis function (value ``T0`` on every face point, ``L0 = T0 Minv`` its
+    lifting) the volume term vanishes and both traces are the same at every point of a face, so
+    a face's flux times weight is one value: at an x-face ``sum_k (max(u_k, 0) w_k) U_lo +
+    sum_k (min(u_k, 0) w_k) U_hi`` (``ax``, ``bx``, summed once per mesh), at a z-face (``-S``
+    is constant along it) one Godunov flux times ``sum_k w_k`` (``wz``).  Each enters the two
+    elements with opposite signs (mass conserved to round-off); the same sums as the general
+    kernel's per-point loop, in another order.  The inflow/outflow faces keep their points (the
+    inflow data vary along them)."""
+    n = U.shape[0]
+    for e in range(n):
+        acc[e] = 0.0
+    for f in range(xl.shape[0]):  # conforming x-faces: upwind
+        a = xl[f]
+        c = xh[f]
+        F = (ax[f] * U[a, 0] + bx[f] * U[c, 0]) * T0
+        acc[a] -= F
+        acc[c] += F
+    if use_z:
+        for f in range(zl.shape[0]):  # conforming z-faces: Godunov
+            a = zl[f]
+            c = zh[f]
+            F = _godunov_z_sel(T0 * U[a, 0], T0 * U[c, 0], bz[f], params, ext, Fext) * wz[f]
+            acc[a] -= F
+            acc[c] += F
+    for f in range(hl.shape[0]):  # hanging faces (the half of a coarse side)
+        a = hl[f]
+        c = hh[f]
+        if haxis[f] == 0:
+            F = (hax[f] * U[a, 0] + hbx[f] * U[c, 0]) * T0
+        elif use_z:
+            F = _godunov_z_sel(T0 * U[a, 0], T0 * U[c, 0], hb[f], params, ext, Fext) * hw[f]
+        else:
+            F = 0.0
+        acc[a] -= F
+        acc[c] += F
+    inflow = 0.0
+    if kind_w != WALL:
+        for i in range(west.shape[0]):
+            e = west[i]
+            inner = T0 * U[e, 0]
+            for k in range(g_w.shape[1]):
+                outer = g_w[i, k] if kind_w == INFLOW else inner
+                F = ap_w[i, k] * outer + am_w[i, k] * inner
+                acc[e] += F
+                inflow += F
+    if kind_e != WALL:
+        for i in range(east.shape[0]):
+            e = east[i]
+            inner = T0 * U[e, 0]
+            for k in range(g_e.shape[1]):
+                outer = g_e[i, k] if kind_e == INFLOW else inner
+                F = ap_e[i, k] * inner + am_e[i, k] * outer
+                acc[e] -= F
+                inflow -= F
+    for e in range(n):
+        out[e, 0] = acc[e] * L0 * inv_measure[e]
+    return inflow
+
+
 _COMPILED: dict[tuple, object] = {}
 
 
 def section_tree_kernel(flux, nb: int, nq: int, nf: int):
     """:func:`rhs_section_tree` compiled for the flux law of ``flux`` and the sizes of one
-    degree (``nb`` basis functions, ``nq`` volume points, ``nf`` face points; memoised)."""
+    degree (``nb`` basis functions, ``nq`` volume points, ``nf`` face points; memoised);
+    :func:`rhs_section_tree_p0` for ``nb = 1``."""
     formula = type(flux).formula
     nparams = len(flux.params)
     key = (formula, nparams, nb, nq, nf)
@@ -209,7 +277,8 @@ def section_tree_kernel(flux, nb: int, nq: int, nf: int):
         mod["_F"], mod["_godunov_z_sel"] = g["_F"], g["_godunov_z_sel"]
         mod["NB"], mod["NQ"], mod["NF"] = nb, nq, nf
         tag = f"__{type(flux).__name__}_{K._digest(formula.__code__)[:12]}_{nb}_{nq}_{nf}"
-        _COMPILED[key] = numba.njit(cache=True, fastmath=K._FM)(K._copy(rhs_section_tree, mod, tag))
+        template = rhs_section_tree_p0 if nb == 1 else rhs_section_tree
+        _COMPILED[key] = numba.njit(cache=True, fastmath=K._FM)(K._copy(template, mod, tag))
     return _COMPILED[key]
 
 

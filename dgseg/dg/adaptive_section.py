@@ -365,6 +365,45 @@ class AdaptiveSection2D:
         whole = np.concatenate([np.arange(3 * s * nf, (3 * s + 1) * nf) for s in range(4)])
         Tw = self._Tflat[whole]
         params, ext, Fext = kernels.FluxKernels.args(self.flux)
+        if t.nb == 1:  # adaptive_kernels.rhs_section_tree_p0: one value per face
+            T0, L0 = float(self._Tflat[0, 0]), float((self._Tflat @ t.Minv)[0, 0])
+            assert np.all(self._Tflat == T0), "p = 0: one constant basis function"
+            hs = np.ascontiguousarray(hang)
+            return (
+                np.empty(n),  # acc: the sum of the face fluxes of every element
+                T0,
+                L0,
+                c(1.0 / self.cell_measure),
+                c(lo[cx]),
+                c(hi[cx]),
+                c(ap[cx].sum(axis=1)),
+                c(am[cx].sum(axis=1)),
+                c(lo[cz]),
+                c(hi[cz]),
+                c(-Sface[cz]),
+                c(w[cz].sum(axis=1)),
+                c(lo[hs]),
+                c(hi[hs]),
+                c(axis[hs]),
+                c(ap[hs].sum(axis=1)),
+                c(am[hs].sum(axis=1)),
+                c(-Sface[hs]),
+                c(w[hs].sum(axis=1)),
+                c(self._west),
+                c(np.maximum(self._u_w, 0.0) * self._w_w),
+                c(np.minimum(self._u_w, 0.0) * self._w_w),
+                c(gw),
+                bc.west.code,
+                c(self._east),
+                c(np.maximum(self._u_e, 0.0) * self._w_e),
+                c(np.minimum(self._u_e, 0.0) * self._w_e),
+                c(ge),
+                bc.east.code,
+                bool(self.az > 0.0),
+                params,
+                ext,
+                Fext,
+            )
         return (
             np.empty((t.nb, n)),  # R: the volume term and the hanging faces' coarse sides
             np.empty((4 * nf, n)),  # tr: traces on the whole sides

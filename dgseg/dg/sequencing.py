@@ -27,6 +27,18 @@ The current level is the tree's largest allowed level, ``semi.levels``, which ev
 already obeys (``adapt_solution(..., semi.levels)``), so sequencing changes no projection and no
 kernel: mass and bounds are those of every adaptation.  A saved step stores it beside the tree
 (``tree_max_level``), and a restart continues on that level with its step.
+
+The band of refined neighbours (``AdaptiveSection2D.band``) is the one of
+``AdaptiveSection2D.band_for`` on the start level only, and 1 on every level above it.  That
+band is the number of smallest elements the fastest wave can cross between two adaptations, so
+that a *moving* shock marked at one adaptation is still refined at the next.  Every level above
+the start begins at the steady state of the level below, where the shocks stand still: on the
+new level they only sharpen in place and drift to their new steady positions (within O(h) of
+the old ones) as the front of the new steady state passes, far slower than the fastest wave.
+One neighbour, the band of a shock that moves less than one element per adaptation, then holds
+them, and the steady state is that of the wave-speed band to the accuracy of the mesh
+(``tests/test_sequencing.py``); the wide band kept a strip of up to 2 x band elements of the
+finest level along every shock line for the whole run.
 """
 
 from __future__ import annotations
@@ -85,12 +97,15 @@ class LevelSequence(Callback):
         self.adapt = adapt
         self.final_tol = final_tol
         self.history: list[tuple[int, float]] = []
+        self.start = min(ladder)
+        self.start_band = semi.band  # band_for's (module docstring)
 
     def set_level(self, level: int, t: float) -> None:
         """Allow the tree ``level`` levels from time ``t`` on, with that level's step."""
         if level not in self.ladder:
             raise ValueError(f"level {level} is not in the step ladder {sorted(self.ladder)}")
         self.semi.levels = level
+        self.semi.band = self.start_band if level == self.start else 1  # module docstring
         self.adapt.dt = self.ladder[level]
         self.steady.tol = self.final_tol if level == self.levels else 0.0
         self.history.append((level, t))
