@@ -34,7 +34,8 @@ Both use the band of refined neighbours of ``AdaptiveSection2D.band_for`` (the s
 a wave can cross between adaptations), as every adaptive run here does.  Each runs also with
 mesh sequencing (``*_seq``: ``[adapt] sequence = true`` with its defaults, ``dg/sequencing.py``:
 the allowed level raised by one each time the run is steady on it, from level 0, the step that
-of the current level), alternating with the run without it at every repeat, and ``p0_seq_20x10``
+of the current level, one refined neighbour above level 0; adapted every ``SEQ_EVERY`` steps),
+alternating with the run without it at every repeat, and ``p0_seq_20x10``
 is p = 0 sequenced on a 20 x 10 base mesh at ``P0_20_LEVELS`` (the finest elements of 10 x 5
 with one level more).  Each is compared with the cheapest peer grid of ``PEER_MESHES`` (and
 ``PEER_FINE``, finer grids run once each, in turn, for the errors below the 320 x 160 grid's)
@@ -76,6 +77,10 @@ FAST = {
     "p0": dict(solver__order=0, solver__limiter="bounds", solver__integrator="ssprk10_2"),
 }
 SEQ = dict(adapt__sequence=True)  # mesh sequencing with the defaults of dgseg.case
+#: ``[adapt] every`` of the sequenced rows: above the start level their shocks stand still and
+#: the band is one neighbour whatever ``every`` is (``dg/sequencing.py``), so they adapt as
+#: seldom as the p = 1 rows
+SEQ_EVERY = EVERY
 
 
 def case(levels: int, nx: int = NX, nz: int = NZ, every: int | None = None, **extra) -> dgseg.Case:
@@ -238,26 +243,26 @@ def main() -> None:
             ("p1_fast", FAST_P1_LEVELS, EVERY),
             ("p0", P0_LEVELS, P0_EVERY),
         ):
-            kinds = {name: FAST[name], f"{name}_seq": FAST[name] | SEQ}
-            for k, changes in kinds.items():
-                fast[k] = {"every": every, "changes": changes, "rows": []}
+            kinds = {name: (FAST[name], every), f"{name}_seq": (FAST[name] | SEQ, SEQ_EVERY)}
+            for k, (changes, ev) in kinds.items():
+                fast[k] = {"every": ev, "changes": changes, "rows": []}
             for L in levels:
                 n = 1 if L == levels[-1] else repeats  # the finest: one run (minutes)
                 cpu = {k: [] for k in kinds}
                 s = {}
                 for _ in range(n):  # alternating, so a change of load hits both alike
-                    for k, changes in kinds.items():
-                        c, s[k] = measure(case(L, every=every, **changes))
+                    for k, (changes, ev) in kinds.items():
+                        c, s[k] = measure(case(L, every=ev, **changes))
                         cpu[k].append(c)
                 for k in kinds:
                     fast[k]["rows"].append(fast_row(k, L, s[k], cpu[k]))
         changes = FAST["p0"] | SEQ | dict(mesh__nx=2 * NX, mesh__nz=2 * NZ)
-        fast["p0_seq_20x10"] = {"every": P0_EVERY, "changes": changes, "rows": []}
+        fast["p0_seq_20x10"] = {"every": SEQ_EVERY, "changes": changes, "rows": []}
         for L in P0_20_LEVELS:
             n = 1 if L == P0_20_LEVELS[-1] else repeats
             cpu, s = [], None
             for _ in range(n):
-                c, s = measure(case(L, 2 * NX, 2 * NZ, every=P0_EVERY, **FAST["p0"] | SEQ))
+                c, s = measure(case(L, 2 * NX, 2 * NZ, every=SEQ_EVERY, **FAST["p0"] | SEQ))
                 cpu.append(c)
             fast["p0_seq_20x10"]["rows"].append(fast_row("p0_seq_20x10", L, s, cpu))
     peer = []

@@ -182,12 +182,33 @@ ADAPTIVE_CURVES: dict[str, dict[str, dict]] = {
             "levels": [0, 1, 2, 3, 4, 5],
             "case": {**_dotted(AS.FAST["p1_fast"]), "solver.order": 1, "adapt.every": AS.EVERY},
         },
+        # and sequenced (``p1_fast_seq``: mesh sequencing, every SEQ_EVERY)
+        "adaptive p=1 venkat_fused ssprk3_2 sequenced": {
+            "route": "transient",
+            "base": (AS.NX, AS.NZ),
+            "levels": [1, 2, 3, 4, 5],
+            "case": {
+                **_dotted(AS.FAST["p1_fast"] | AS.SEQ),
+                "solver.order": 1,
+                "adapt.every": AS.SEQ_EVERY,
+            },
+        },
         # its p = 0 rows (``FAST["p0"]``, every P0_EVERY)
         "adaptive p=0 ssprk10_2": {
             "route": "transient",
             "base": (AS.NX, AS.NZ),
             "levels": [0, 1, 2, 3, 4, 5, 6],
             "case": {**_dotted(AS.FAST["p0"]), "adapt.every": AS.P0_EVERY},
+        },
+        # its sequenced p = 0 rows (``p0_seq``: mesh sequencing, every SEQ_EVERY)
+        "adaptive p=0 ssprk10_2 sequenced": {
+            "route": "transient",
+            "base": (AS.NX, AS.NZ),
+            "levels": [1, 2, 3, 4, 5, 6],
+            "case": {
+                **_dotted(AS.FAST["p0"] | AS.SEQ),
+                "adapt.every": AS.SEQ_EVERY,
+            },
         },
         # benchmarks/adaptive_march.py: the psi march adapted from BASE elements, NX x-elements
         # of stations, the [adapt] defaults (every = 2 as dgseg.problems.section_march); from
