@@ -1,6 +1,6 @@
 """Where the CPU of an adaptive section run goes, per element-step, against a base commit.
 
-    python benchmarks/adaptive_section_cost.py [--against REF] [--repeats 3] [--quick]
+    python benchmarks/adaptive_section_cost.py [--against REF] [--repeats 3] [--quick] [--name N]
 
 The rows of ``benchmarks/adaptive_section.py``'s ``fast`` table (the same cases: ``p1_fast``
 at ``levels = 5``, ``p0`` at ``levels = 5``), each run whole by ``dgseg.run`` in a fresh
@@ -22,7 +22,7 @@ Also the yardstick of ``benchmarks/section_speed.py``: the uniform ``Section2D``
 (p = 1, 160 x 80, the same problem) per element-evaluation, medians of calls in each process.
 Medians over the repeats; ratios within this one run (the machine is shared).
 
-Writes ``benchmarks/results/adaptive_section_cost.json``.
+Writes ``benchmarks/results/adaptive_section_cost.json`` (``--name N``: ``N.json``).
 """
 
 from __future__ import annotations
@@ -139,6 +139,9 @@ def main() -> None:
     ap.add_argument("--against", default=BASE, help="the base commit (default %(default)s)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="levels 3, one repeat")
+    ap.add_argument(
+        "--name", default="adaptive_section_cost", help="results file stem (default %(default)s)"
+    )
     args = ap.parse_args()
     rows = QUICK_ROWS if args.quick else ROWS
     repeats = 1 if args.quick else args.repeats
@@ -185,7 +188,7 @@ def main() -> None:
                 )
             print(f"  speedup: {row['speedup_cpu']:.2f}x CPU, {row['speedup_rhs']:.2f}x rhs")
     out = {"base_commit": base_commit, "repeats": repeats, "rows": results, **_common.record()}
-    name = "adaptive_section_cost_quick.json" if args.quick else "adaptive_section_cost.json"
+    name = f"{args.name}_quick.json" if args.quick else f"{args.name}.json"
     path = _common.RESULTS / name
     path.write_text(json.dumps(out, indent=2) + "\n")
     print(f"wrote {path.relative_to(_common.ROOT)}")
