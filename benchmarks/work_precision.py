@@ -204,7 +204,7 @@ ADAPTIVE_CURVES: dict[str, dict[str, dict]] = {
         "adaptive p=0 ssprk10_2 sequenced": {
             "route": "transient",
             "base": (AS.NX, AS.NZ),
-            "levels": [1, 2, 3, 4, 5, 6],
+            "levels": [1, 2, 3, 4, 5, 6, 7],  # 7: below 3e-3 on the simple-shear section
             "case": {
                 **_dotted(AS.FAST["p0"] | AS.SEQ),
                 "adapt.every": AS.SEQ_EVERY,

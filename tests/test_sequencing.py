@@ -13,7 +13,7 @@ from test_adaptive_section import slipping as adaptive_slipping
 import dgseg
 from dgseg.dg.adaptive_section import AdaptiveSection2D
 from dgseg.dg.fields import mass, phi_range
-from dgseg.dg.sequencing import step_ladder
+from dgseg.dg.sequencing import SEQUENCED_BAND, step_ladder
 from dgseg.errors import CaseError
 from dgseg.problems import column_case
 
@@ -83,14 +83,13 @@ def test_sequenced_run_reaches_the_steady_state_of_the_plain_run():
     assert seq["elements_max"] <= plain["elements_max"]
 
 
-def test_levels_above_the_start_keep_a_band_of_one_neighbour(monkeypatch):
+def test_levels_above_the_start_keep_the_narrow_band(monkeypatch):
     """At p = 0 with ``ssprk10_2`` (a 9x step: ``band_for`` gives a band of several elements)
-    the levels above the start refine one face neighbour around the marked elements only
-    (``dg/sequencing.py``: they start at a steady state, the shocks stand still), and the
-    steady state is still that of the run without sequencing: L1 to 1% relative (measured
-    0.25% at levels 4: the narrower strip of finest elements along the shocks; 0.1% at levels
-    3, 0.6% at 6, about 3e-5 absolute at each), on fewer than two thirds of its elements
-    (measured 2801 against 6428)."""
+    the levels above the start refine ``SEQUENCED_BAND`` face neighbours around the marked
+    elements only (``dg/sequencing.py``: they start at a steady state, the shocks stand still),
+    and the steady state is still that of the run without sequencing: L1 to 1% relative
+    (measured 0.09% at levels 4: the narrower strip of finest elements along the shocks; 0.26%
+    at 6), on fewer than two thirds of its elements (measured 3248 against 6428)."""
     changes = dict(
         mesh__levels=4, solver__order=0, solver__limiter="bounds", solver__integrator="ssprk10_2"
     )
@@ -106,7 +105,7 @@ def test_levels_above_the_start_keep_a_band_of_one_neighbour(monkeypatch):
     seq = dgseg.run(slipping(adapt__sequence=True, **changes), write=False).summary
     assert seq["steady"] and plain["steady"]
     assert min(bands[0]) > 1  # the wave-speed band on the start level
-    assert all(bands[lv] == {1} for lv in (1, 2, 3, 4)), bands
+    assert all(bands[lv] == {SEQUENCED_BAND} for lv in (1, 2, 3, 4)), bands
     assert abs(seq["l1_error"] - plain["l1_error"]) < 1e-2 * plain["l1_error"]
     assert seq["elements_final"] < 2 / 3 * plain["elements_final"]
 

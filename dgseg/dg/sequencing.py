@@ -29,16 +29,15 @@ kernel: mass and bounds are those of every adaptation.  A saved step stores it b
 (``tree_max_level``), and a restart continues on that level with its step.
 
 The band of refined neighbours (``AdaptiveSection2D.band``) is the one of
-``AdaptiveSection2D.band_for`` on the start level only, and 1 on every level above it.  That
-band is the number of smallest elements the fastest wave can cross between two adaptations, so
-that a *moving* shock marked at one adaptation is still refined at the next.  Every level above
-the start begins at the steady state of the level below, where the shocks stand still: on the
-new level they only sharpen in place and drift to their new steady positions (within O(h) of
-the old ones) as the front of the new steady state passes, far slower than the fastest wave.
-One neighbour, the band of a shock that moves less than one element per adaptation, then holds
-them, and the steady state is that of the wave-speed band to the accuracy of the mesh
-(``tests/test_sequencing.py``); the wide band kept a strip of up to 2 x band elements of the
-finest level along every shock line for the whole run.
+``AdaptiveSection2D.band_for`` on the start level only, and at most :data:`SEQUENCED_BAND` on
+every level above it.  ``band_for`` is the number of smallest elements the fastest wave can cross
+between two adaptations, so that a *moving* shock marked at one adaptation is still refined at
+the next.  Every level above the start begins at the steady state of the level below, where the
+shocks stand still: on the new level they sharpen in place and drift to their new steady
+positions (within O(h) of the old ones) as the front of the new steady state passes, far slower
+than the fastest wave.  The wave-speed band kept a strip of up to 2 x band finest elements along
+every shock line for the whole run (at p = 0 with ``ssprk10_2`` and ``every = 2``, 9 to 18 per
+side).
 """
 
 from __future__ import annotations
@@ -50,6 +49,14 @@ import numpy as np
 from .timestepping import Callback, State
 
 Array = np.ndarray
+
+#: the widest band of the levels above the start (module docstring; a narrower ``band_for``, as
+#: at p >= 1 with ssprk3 and every = 2, is kept): one neighbour for the drift, and
+#: one more so that a sibling group coarsened next to the band is not refined again at the next
+#: adaptation (with one, the p = 1 simple-shear section on 10 x 5 with 5 levels changed its tree
+#: at every adaptation to t = 20 and never reached its steady state; with two it does, as every
+#: case of tests/test_sequencing.py and the benchmarks does)
+SEQUENCED_BAND = 2
 
 
 def step_ladder(dt_max: float, every: float, levels: int, start: int) -> dict[int, float]:
@@ -105,7 +112,8 @@ class LevelSequence(Callback):
         if level not in self.ladder:
             raise ValueError(f"level {level} is not in the step ladder {sorted(self.ladder)}")
         self.semi.levels = level
-        self.semi.band = self.start_band if level == self.start else 1  # module docstring
+        narrow = min(self.start_band, SEQUENCED_BAND)  # module docstring
+        self.semi.band = self.start_band if level == self.start else narrow
         self.adapt.dt = self.ladder[level]
         self.steady.tol = self.final_tol if level == self.levels else 0.0
         self.history.append((level, t))
