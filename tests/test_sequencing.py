@@ -110,6 +110,39 @@ def test_levels_above_the_start_keep_the_narrow_band(monkeypatch):
     assert seq["elements_final"] < 2 / 3 * plain["elements_final"]
 
 
+def test_finest_level_stops_coarsening_once_its_transient_is_over():
+    """On the finest level a rate below ``sqrt(sequence_tol * steady_tol)`` switches coarsening
+    off (``dg/sequencing.py``: the tree can then only grow, so it cannot change back and forth
+    for ever), and then ``marks_from_indicator_2d`` gives no -1; on a coarser level the same
+    rate raises the level instead."""
+    from types import SimpleNamespace
+
+    from test_adaptive_section import FLUX, VEL, phi_in
+
+    from dgseg.dg.adaptive_section import marks_from_indicator_2d
+    from dgseg.dg.sequencing import LevelSequence
+    from dgseg.dg.tables import tables_2d
+
+    semi = AdaptiveSection2D(tables_2d(1), 5, 4, 1.4, 2, FLUX, VEL, phi_in, S=1.5)
+    steady = SimpleNamespace(rate=1.0, tol=0.0)
+    adapt = SimpleNamespace(dt=None)
+    seq = LevelSequence(semi, 2, {0: 0.4, 1: 0.2, 2: 0.1}, 1e-2, steady, adapt, 1e-8)
+    seq.set_level(1, 0.0)
+    state = SimpleNamespace(t=1.0)
+    steady.rate = 1e-6  # below the freeze tolerance 1e-5, but not on the finest level
+    seq.after_step(state, None)
+    assert semi.levels == 2 and semi.coarsen  # raised, still coarsening
+    steady.rate = 2e-5  # finest level, above sqrt(1e-2 * 1e-8) = 1e-5
+    seq.after_step(state, None)
+    assert semi.coarsen
+    values = np.zeros(semi.n)  # everything below the coarsen threshold
+    assert (marks_from_indicator_2d(semi, values, 0.02, 0.005) == -1).all()
+    steady.rate = 0.9e-5
+    seq.after_step(state, None)
+    assert not semi.coarsen
+    assert (marks_from_indicator_2d(semi, values, 0.02, 0.005) == 0).all()
+
+
 def test_restart_resumes_on_the_saved_level(tmp_path):
     """A sequenced run stopped at t = 1.75 (on level 1: raised at t ~ 1.55, level 2 comes at
     t ~ 1.92) and restarted gives the straight run's coefficients, mesh and level history."""

@@ -129,6 +129,7 @@ class AdaptiveSection2D:
     D: float = field(default=0.0, init=False)  # no diffusion on adapted meshes (case.py)
     elements_max: int = field(default=0, init=False)
     band: int = field(default=1, init=False)  # marks_from_indicator_2d: refined neighbours
+    coarsen: bool = field(default=True, init=False)  # False: no -1 marks (sequencing.py)
 
     def __post_init__(self) -> None:
         self.boundaries = Boundaries.of_section(self.phi_in, self.boundaries)
@@ -696,7 +697,8 @@ def marks_from_indicator_2d(
 ) -> Array:
     """+1 above ``refine`` and in a band of ``semi.band`` face neighbours around such elements
     (1: the face neighbours; :meth:`AdaptiveSection2D.band_for` widens it to what a wave can
-    cross between adaptations), -1 below ``coarsen`` away from them."""
+    cross between adaptations), -1 below ``coarsen`` away from them (none while
+    ``semi.coarsen`` is False: the end of a sequenced run, ``dg/sequencing.py``)."""
     up = values > refine
     near = up
     lo, hi = semi._lo, semi._hi
@@ -707,5 +709,6 @@ def marks_from_indicator_2d(
         near = grow
     marks = np.zeros(values.size, dtype=np.int64)
     marks[near] = 1
-    marks[(values < coarsen) & ~near] = -1
+    if semi.coarsen:
+        marks[(values < coarsen) & ~near] = -1
     return marks

@@ -38,6 +38,14 @@ positions (within O(h) of the old ones) as the front of the new steady state pas
 than the fastest wave.  The wave-speed band kept a strip of up to 2 x band finest elements along
 every shock line for the whole run (at p = 0 with ``ssprk10_2`` and ``every = 2``, 9 to 18 per
 side).
+
+Once the run is steady on the finest level to ``sqrt(adapt.sequence_tol * time.steady_tol)``
+(halfway in log from the raise of a level to the stop: the transient of the level is over) it
+only refines from then on (``AdaptiveSection2D.coarsen`` False), so the tree can no longer
+change back and forth and the run reaches ``time.steady_tol``: with coarsening, a few sibling
+groups at the edge of the refined strip were merged and refined again at every adaptation
+(their jump indicator crosses the thresholds with each change of size), and the p = 0
+simple-shear section on 10 x 5 with 7 levels never reached its steady state by t = 20.
 """
 
 from __future__ import annotations
@@ -106,6 +114,9 @@ class LevelSequence(Callback):
         self.history: list[tuple[int, float]] = []
         self.start = min(ladder)
         self.start_band = semi.band  # band_for's (module docstring)
+        # halfway (in log) from steady on a level to the final stop: the transient of the finest
+        # level is over, the stop not yet reached (module docstring)
+        self.freeze_tol = math.sqrt(tol * final_tol) if final_tol > 0.0 else 0.0
 
     def set_level(self, level: int, t: float) -> None:
         """Allow the tree ``level`` levels from time ``t`` on, with that level's step."""
@@ -128,6 +139,9 @@ class LevelSequence(Callback):
         return self.dt
 
     def after_step(self, state: State, U_old: Array) -> bool:  # noqa: D102
-        if self.semi.levels < self.levels and self.steady.rate < self.tol:
-            self.set_level(self.semi.levels + 1, state.t)
+        if self.semi.levels < self.levels:
+            if self.steady.rate < self.tol:
+                self.set_level(self.semi.levels + 1, state.t)
+        elif self.steady.rate < self.freeze_tol:  # refine only from now on (module docstring)
+            self.semi.coarsen = False
         return False
