@@ -13,7 +13,7 @@ from test_adaptive_section import slipping as adaptive_slipping
 import dgseg
 from dgseg.dg.adaptive_section import AdaptiveSection2D
 from dgseg.dg.fields import mass, phi_range
-from dgseg.dg.sequencing import step_ladder
+from dgseg.dg.sequencing import SEQUENCED_BAND, step_ladder
 from dgseg.errors import CaseError
 from dgseg.problems import column_case
 
@@ -81,6 +81,66 @@ def test_sequenced_run_reaches_the_steady_state_of_the_plain_run():
     assert abs(seq["l1_error"] - plain["l1_error"]) < 1e-3 * plain["l1_error"]
     assert seq["elements_final"] == plain["elements_final"]
     assert seq["elements_max"] <= plain["elements_max"]
+
+
+def test_levels_above_the_start_keep_the_narrow_band(monkeypatch):
+    """At p = 0 with ``ssprk10_2`` (a 9x step: ``band_for`` gives a band of several elements)
+    the levels above the start refine ``SEQUENCED_BAND`` face neighbours around the marked
+    elements only (``dg/sequencing.py``: they start at a steady state, the shocks stand still),
+    and the steady state is still that of the run without sequencing: L1 to 1% relative
+    (measured 0.09% at levels 4: the narrower strip of finest elements along the shocks; 0.26%
+    at 6), on fewer than two thirds of its elements (measured 3248 against 6428)."""
+    changes = dict(
+        mesh__levels=4, solver__order=0, solver__limiter="bounds", solver__integrator="ssprk10_2"
+    )
+    bands = {}
+    adapt = AdaptiveSection2D.adapt
+
+    def seen(self, marks, U):
+        bands.setdefault(self.levels, set()).add(self.band)
+        return adapt(self, marks, U)
+
+    plain = dgseg.run(slipping(**changes), write=False).summary
+    monkeypatch.setattr(AdaptiveSection2D, "adapt", seen)
+    seq = dgseg.run(slipping(adapt__sequence=True, **changes), write=False).summary
+    assert seq["steady"] and plain["steady"]
+    assert min(bands[0]) > 1  # the wave-speed band on the start level
+    assert all(bands[lv] == {SEQUENCED_BAND} for lv in (1, 2, 3, 4)), bands
+    assert abs(seq["l1_error"] - plain["l1_error"]) < 1e-2 * plain["l1_error"]
+    assert seq["elements_final"] < 2 / 3 * plain["elements_final"]
+
+
+def test_finest_level_stops_coarsening_once_its_transient_is_over():
+    """On the finest level a rate below ``sqrt(sequence_tol * steady_tol)`` switches coarsening
+    off (``dg/sequencing.py``: the tree can then only grow, so it cannot change back and forth
+    for ever), and then ``marks_from_indicator_2d`` gives no -1; on a coarser level the same
+    rate raises the level instead."""
+    from types import SimpleNamespace
+
+    from test_adaptive_section import FLUX, VEL, phi_in
+
+    from dgseg.dg.adaptive_section import marks_from_indicator_2d
+    from dgseg.dg.sequencing import LevelSequence
+    from dgseg.dg.tables import tables_2d
+
+    semi = AdaptiveSection2D(tables_2d(1), 5, 4, 1.4, 2, FLUX, VEL, phi_in, S=1.5)
+    steady = SimpleNamespace(rate=1.0, tol=0.0)
+    adapt = SimpleNamespace(dt=None)
+    seq = LevelSequence(semi, 2, {0: 0.4, 1: 0.2, 2: 0.1}, 1e-2, steady, adapt, 1e-8)
+    seq.set_level(1, 0.0)
+    state = SimpleNamespace(t=1.0)
+    steady.rate = 1e-6  # below the freeze tolerance 1e-5, but not on the finest level
+    seq.after_step(state, None)
+    assert semi.levels == 2 and semi.coarsen  # raised, still coarsening
+    steady.rate = 2e-5  # finest level, above sqrt(1e-2 * 1e-8) = 1e-5
+    seq.after_step(state, None)
+    assert semi.coarsen
+    values = np.zeros(semi.n)  # everything below the coarsen threshold
+    assert (marks_from_indicator_2d(semi, values, 0.02, 0.005) == -1).all()
+    steady.rate = 0.9e-5
+    seq.after_step(state, None)
+    assert not semi.coarsen
+    assert (marks_from_indicator_2d(semi, values, 0.02, 0.005) == 0).all()
 
 
 def test_restart_resumes_on_the_saved_level(tmp_path):

@@ -27,6 +27,25 @@ The current level is the tree's largest allowed level, ``semi.levels``, which ev
 already obeys (``adapt_solution(..., semi.levels)``), so sequencing changes no projection and no
 kernel: mass and bounds are those of every adaptation.  A saved step stores it beside the tree
 (``tree_max_level``), and a restart continues on that level with its step.
+
+The band of refined neighbours (``AdaptiveSection2D.band``) is the one of
+``AdaptiveSection2D.band_for`` on the start level only, and at most :data:`SEQUENCED_BAND` on
+every level above it.  ``band_for`` is the number of smallest elements the fastest wave can cross
+between two adaptations, so that a *moving* shock marked at one adaptation is still refined at
+the next.  Every level above the start begins at the steady state of the level below, where the
+shocks stand still: on the new level they sharpen in place and drift to their new steady
+positions (within O(h) of the old ones) as the front of the new steady state passes, far slower
+than the fastest wave.  The wave-speed band kept a strip of up to 2 x band finest elements along
+every shock line for the whole run (at p = 0 with ``ssprk10_2`` and ``every = 2``, 9 to 18 per
+side).
+
+Once the run is steady on the finest level to ``sqrt(adapt.sequence_tol * time.steady_tol)``
+(halfway in log from the raise of a level to the stop: the transient of the level is over) it
+only refines from then on (``AdaptiveSection2D.coarsen`` False), so the tree can no longer
+change back and forth and the run reaches ``time.steady_tol``: with coarsening, a few sibling
+groups at the edge of the refined strip were merged and refined again at every adaptation
+(their jump indicator crosses the thresholds with each change of size), and the p = 0
+simple-shear section on 10 x 5 with 7 levels never reached its steady state by t = 20.
 """
 
 from __future__ import annotations
@@ -38,6 +57,14 @@ import numpy as np
 from .timestepping import Callback, State
 
 Array = np.ndarray
+
+#: the widest band of the levels above the start (module docstring; a narrower ``band_for``, as
+#: at p >= 1 with ssprk3 and every = 2, is kept): one neighbour for the drift, and
+#: one more so that a sibling group coarsened next to the band is not refined again at the next
+#: adaptation (with one, the p = 1 simple-shear section on 10 x 5 with 5 levels changed its tree
+#: at every adaptation to t = 20 and never reached its steady state; with two it does, as every
+#: case of tests/test_sequencing.py and the benchmarks does)
+SEQUENCED_BAND = 2
 
 
 def step_ladder(dt_max: float, every: float, levels: int, start: int) -> dict[int, float]:
@@ -85,12 +112,19 @@ class LevelSequence(Callback):
         self.adapt = adapt
         self.final_tol = final_tol
         self.history: list[tuple[int, float]] = []
+        self.start = min(ladder)
+        self.start_band = semi.band  # band_for's (module docstring)
+        # halfway (in log) from steady on a level to the final stop: the transient of the finest
+        # level is over, the stop not yet reached (module docstring)
+        self.freeze_tol = math.sqrt(tol * final_tol) if final_tol > 0.0 else 0.0
 
     def set_level(self, level: int, t: float) -> None:
         """Allow the tree ``level`` levels from time ``t`` on, with that level's step."""
         if level not in self.ladder:
             raise ValueError(f"level {level} is not in the step ladder {sorted(self.ladder)}")
         self.semi.levels = level
+        narrow = min(self.start_band, SEQUENCED_BAND)  # module docstring
+        self.semi.band = self.start_band if level == self.start else narrow
         self.adapt.dt = self.ladder[level]
         self.steady.tol = self.final_tol if level == self.levels else 0.0
         self.history.append((level, t))
@@ -105,6 +139,9 @@ class LevelSequence(Callback):
         return self.dt
 
     def after_step(self, state: State, U_old: Array) -> bool:  # noqa: D102
-        if self.semi.levels < self.levels and self.steady.rate < self.tol:
-            self.set_level(self.semi.levels + 1, state.t)
+        if self.semi.levels < self.levels:
+            if self.steady.rate < self.tol:
+                self.set_level(self.semi.levels + 1, state.t)
+        elif self.steady.rate < self.freeze_tol:  # refine only from now on (module docstring)
+            self.semi.coarsen = False
         return False
