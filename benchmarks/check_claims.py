@@ -526,6 +526,8 @@ GR_ADA = "adaptive p=1 local kink"
 XZ_ADA1 = "adaptive p=1 venkat_fused ssprk3_2"
 XZ_ADA0 = "adaptive p=0 ssprk10_2"
 XZ_ADAS = "adaptive steady p=1"
+XZ_SEQ0 = "adaptive p=0 ssprk10_2 sequenced"
+XZ_SEQ1 = "adaptive p=1 venkat_fused ssprk3_2 sequenced"
 XZ_FAST1 = "dgseg p=1 venkat_fused ssprk3_2"
 
 
@@ -1171,16 +1173,16 @@ CLAIMS: list[Claim] = [
         README,
         "to L1 = 1e-4 on the graded column the adaptive column with local time steps takes {} s "
         "CPU, the peer {} s ({}x); on the figure 2(a) section at L1 = 3e-3 the adapted steady "
-        "march takes {} s against the peer's {} s of time stepping ({}x), while time stepping "
-        "there, adaptive p = 1, takes {} s ({}x the peer's speed)",
+        "march takes {} s against the peer's {} s of time stepping ({}x), and time stepping "
+        "there, adaptive p = 0 with mesh sequencing, takes {} s ({}x the peer's speed)",
         V(WP, _cx("graded", "pointwise", GR_ADA, "1e-04"), "{:.2f}"),
         V(WP, _cx("graded", "pointwise", "peer", "1e-04"), "{:.1f}"),
         V(WP, _ratio_wp("graded", GR_ADA, "1e-04"), "{:.1f}"),
         V(WP, _cx("xz", "pointwise", XZ_ADAS, "3e-03"), "{:.2f}"),
         V(WP, _cx("xz", "pointwise", "peer", "3e-03"), "{:.1f}"),
         V(WP, _ratio_wp("xz", XZ_ADAS, "3e-03"), "{:.0f}"),
-        V(WP, _cx("xz", "pointwise", XZ_ADA1, "3e-03"), "{:.0f}"),
-        V(WP, _ratio_wp("xz", XZ_ADA1, "3e-03"), "{:.2f}"),
+        V(WP, _cx("xz", "pointwise", XZ_SEQ0, "3e-03"), "{:.1f}"),
+        V(WP, _ratio_wp("xz", XZ_SEQ0, "3e-03"), "{:.1f}"),
     ),
     C(
         README,
@@ -1277,6 +1279,25 @@ CLAIMS: list[Claim] = [
         V(THR, lambda d: min(r["rss_after_imports_mb"] for r in d["peak_rss"]), "{:.0f}"),
     ),
     C(PERF, "The solution itself is {} MB", V(THR, "peak_rss[0].solution_mb", "{:.1f}")),
+    C(
+        "docs/numerics.md",
+        "row's right-hand side costs {} ns per element-evaluation against {} ({}x) and the run "
+        "{} s against {} s ({}x), of which the adaptations are now {} s. The p = 1 row of that "
+        "run (the same p = 1 code on both sides) came out at {}x",
+        *(
+            V("adaptive_section_cost_p0.json", lambda d, k=k, s=s: d["rows"][1][s][k], f)
+            for k, s, f in (
+                ("rhs_ns_per_element", "this", "{:.1f}"),
+                ("rhs_ns_per_element", "base", "{:.1f}"),
+            )
+        ),
+        V("adaptive_section_cost_p0.json", lambda d: d["rows"][1]["speedup_rhs"], "{:.2f}"),
+        V("adaptive_section_cost_p0.json", lambda d: d["rows"][1]["this"]["cpu_seconds"], "{:.2f}"),
+        V("adaptive_section_cost_p0.json", lambda d: d["rows"][1]["base"]["cpu_seconds"], "{:.2f}"),
+        V("adaptive_section_cost_p0.json", lambda d: d["rows"][1]["speedup_cpu"], "{:.2f}"),
+        V("adaptive_section_cost_p0.json", lambda d: d["rows"][1]["this"]["adapt"], "{:.2f}"),
+        V("adaptive_section_cost_p0.json", lambda d: d["rows"][0]["speedup_cpu"], "{:.2f}"),
+    ),
     # docs/performance.md, work-precision and the peer
     C(
         PERF,
@@ -1310,11 +1331,20 @@ CLAIMS: list[Claim] = [
     ),
     C(
         PERF,
-        "the uniform p = 0 with `ssprk10_2`, about {} s against the peer's {} s ({}x); the "
-        "default p = 1 about {} s. The adaptive curves reach it in about {} s (p = 1) and {} s "
-        "(p = 0)",
-        V(WP, _cx("xz", "pointwise", "dgseg p=0 ssprk10_2", "1e-02"), "{:.2f}"),
+        "level-10 run itself gives {} in {} s",
+        V(WP, _wp_ada("graded", GR_ADA, 10, "error"), e1),
+        V(WP, _wp_ada("graded", GR_ADA, 10, "cpu"), "{:.2f}"),
+    ),
+    C(
+        PERF,
+        "the adaptive p = 0 with mesh sequencing (`ssprk10_2`, adapted every 16 steps), about {} s "
+        "against the peer's {} s ({}x): met, the 3x goal not. The uniform p = 0 with `ssprk10_2` "
+        "about {} s ({}x); the default p = 1 about {} s. Without sequencing the adaptive curves "
+        "reach it in about {} s (p = 1) and {} s (p = 0)",
+        V(WP, _cx("xz", "pointwise", XZ_SEQ0, "1e-02"), "{:.2f}"),
         V(WP, _cx("xz", "pointwise", "peer", "1e-02"), "{:.2f}"),
+        V(WP, _ratio_wp("xz", XZ_SEQ0, "1e-02"), "{:.2f}"),
+        V(WP, _cx("xz", "pointwise", "dgseg p=0 ssprk10_2", "1e-02"), "{:.2f}"),
         V(WP, _ratio_wp("xz", "dgseg p=0 ssprk10_2", "1e-02"), "{:.2f}"),
         V(WP, _cx("xz", "pointwise", "dgseg p=1", "1e-02"), "{:.1f}"),
         V(WP, _cx("xz", "pointwise", XZ_ADA1, "1e-02"), "{:.1f}"),
@@ -1322,14 +1352,20 @@ CLAIMS: list[Claim] = [
     ),
     C(
         PERF,
-        "`ssprk3_2`) about {} s, the peer about {} s (interpolated between 320 x 160, {}, and 640 "
-        "x 320, {}): {}x, the target missed. The uniform `venkat_fused`/`ssprk3_2` p = 1 needs "
-        "about {} s, the default p = 1 {} s",
-        V(WP, _cx("xz", "pointwise", XZ_ADA1, "3e-03"), "{:.0f}"),
+        "7, `ssprk10_2`, every 16) about {} s, the peer about {} s (interpolated between 320 x "
+        "160, {}, and 640 x 320, {}): {}x, met. The adaptive p = 1 curve (five levels, "
+        "`venkat_fused`, `ssprk3_2`) takes about {} s without sequencing ({}x) and {} s with it "
+        "({}x). The uniform `venkat_fused`/`ssprk3_2` p = 1 needs about {} s, the default p = 1 "
+        "{} s",
+        V(WP, _cx("xz", "pointwise", XZ_SEQ0, "3e-03"), "{:.1f}"),
         V(WP, _cx("xz", "pointwise", "peer", "3e-03"), "{:.1f}"),
         V(WP, _wp_run("xz", "peer", "320x160", "error_pointwise"), e1),
         V(WP, _wp_run("xz", "peer", "640x320", "error_pointwise"), e1),
+        V(WP, _ratio_wp("xz", XZ_SEQ0, "3e-03"), "{:.2f}"),
+        V(WP, _cx("xz", "pointwise", XZ_ADA1, "3e-03"), "{:.0f}"),
         V(WP, _ratio_wp("xz", XZ_ADA1, "3e-03"), "{:.2f}"),
+        V(WP, _cx("xz", "pointwise", XZ_SEQ1, "3e-03"), "{:.1f}"),
+        V(WP, _ratio_wp("xz", XZ_SEQ1, "3e-03"), "{:.2f}"),
         V(WP, _cx("xz", "pointwise", XZ_FAST1, "3e-03"), "{:.0f}"),
         V(WP, _cx("xz", "pointwise", "dgseg p=1", "3e-03"), "{:.0f}"),
     ),
@@ -1379,9 +1415,10 @@ CLAIMS: list[Claim] = [
     ),
     C(
         PERF,
-        "(the finest elements of a 640 x 320 grid) stops at {} in {} s",
+        "(the finest elements of a 640 x 320 grid) stops at {} in {} s, {} s with mesh\nsequencing",
         V(WP, _wp_ada("xz", XZ_ADA0, 6, "error"), e1),
         V(WP, _wp_ada("xz", XZ_ADA0, 6, "cpu"), "{:.0f}"),
+        V(WP, _wp_ada("xz", XZ_SEQ0, 6, "cpu"), "{:.2f}"),
     ),
     C(
         PERF,
@@ -1711,8 +1748,8 @@ CLAIMS: list[Claim] = [
     ),
     C(
         "docs/numerics.md",
-        "configurations pass the peer below L1 4e-3 ({}x with p = 1 at L = {}, {}x with p = 0 at\n"
-        "L = {}, against the peer's {} x {}), not by 3x",
+        "configurations stay near the peer below L1 4e-3 ({}x with p = 1 at L = {}, {}x with p = 0 "
+        "at L = {}, against the peer's {} x {})",
         V(
             "adaptive_section.json",
             lambda d: d["fast"]["p1_fast"]["rows"][-1]["speedup_vs_peer"],
@@ -1799,14 +1836,15 @@ CLAIMS: list[Claim] = [
     C(
         "docs/numerics.md",
         "Interpolated to the same error between those two grids the peer takes {} s, so p = 0 "
-        "sequenced at L = 6 is {}x the peer",
+        "sequenced at L = 6 is {}x the peer: the 3x target of the adaptive section is met",
         _fast("p0_seq", "peer_interpolated", "{:.2f}"),
         _fast("p0_seq", "speedup_vs_peer_interpolated", "{:.2f}"),
     ),
     C(
         "docs/numerics.md",
-        "the next grid up overshoots the error, by {} % at 3.6e-3); by it the best adaptive run, "
-        "p = 0 sequenced at L = 6, takes {}x the peer's time, and no configuration is faster",
+        "the next grid up overshoots the error, by {} % at 3.6e-3); by it the fastest adaptive "
+        "runs are p = 0 sequenced, {}x faster than the peer at L = 6 on the 10 x 5 base mesh and "
+        "{}x at L = 5 on 20 x 10 (the same finest elements); p = 1 sequenced at L = 5 is {}x",
         V(
             "adaptive_section.json",
             lambda d: (
@@ -1819,13 +1857,19 @@ CLAIMS: list[Claim] = [
             ),
             "{:.0f}",
         ),
+        _fast("p0_seq", "speedup_vs_peer_interpolated", "{:.2f}"),
+        _fast("p0_seq_20x10", "speedup_vs_peer_interpolated", "{:.2f}"),
+        _fast("p1_fast_seq", "speedup_vs_peer_interpolated", "{:.2f}"),
+    ),
+    C(
+        "docs/numerics.md",
+        "**With mesh sequencing the target is met**: p = 0 sequenced at L = 6 reaches L1 {} in {} "
+        "s, and the peer's grid of that error takes {} s",
+        _fast("p0_seq", "l1_error", "{:.3e}"),
+        _fast("p0_seq", "cpu_seconds", "{:.2f}"),
         V(
             "adaptive_section.json",
-            lambda d: max(
-                r.get("speedup_vs_peer_interpolated", 0)
-                for f in d["fast"].values()
-                for r in f["rows"]
-            ),
+            lambda d: d["fast"]["p0_seq"]["rows"][-1]["peer_same_error"]["cpu_seconds"],
             "{:.2f}",
         ),
     ),
