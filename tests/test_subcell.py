@@ -69,8 +69,9 @@ def test_step_factor_keeps_the_smallest_sub_cell_inside_its_cfl() -> None:
 def test_indicator_flags_a_jump_and_leaves_smooth_data_alone(bounds: bool, monkeypatch) -> None:
     """alpha in [0, alpha_max]; about alpha_max in the element holding a jump (the logistic
     approaches it), at least half that beside it, 0 where the data are linear or constant
-    (away from 0 and 1 for the bounds part); with the bounds part (``subcell.BOUNDS``, off by
-    default) 1 in a linear element that reaches 0 and half that beside it."""
+    (away from 0 and 1 for the bounds part); alpha_max in the pure region by the near-bound
+    part, 0 there without it; with the bounds part (``subcell.BOUNDS``, off by default) 1 in a
+    linear element that reaches 0 and half that beside it."""
     monkeypatch.setattr(subcell, "BOUNDS", bounds)
     case = P.column_case(mesh__nz=20, solver__order=3, solver__limiter="subcell")
     semi = build_semidiscretisation(case)
@@ -81,13 +82,34 @@ def test_indicator_flags_a_jump_and_leaves_smooth_data_alone(bounds: bool, monke
     assert a.min() >= 0.0 and a.max() <= case.solver.subcell_alpha_max
     assert a[10] > 0.99 * case.solver.subcell_alpha_max
     assert a[9] >= 0.5 * a[10] and a[11] >= 0.5 * a[10]
-    assert np.all(a[:8] == 0.0) and np.all(a[13:] == 0.0)
+    assert np.all(a[:8] == 0.0)
+    assert np.all(a[13:] == case.solver.subcell_alpha_max)  # mean 1: the near-bound part
+    blend.near_c = 0.0
+    assert np.all(blend.alpha(U)[13:] == 0.0)
+    blend.near_c = subcell.NEAR_BOUND_C
     a = blend.alpha(project_initial(semi, lambda z: np.where(z > 0.512, 1.0, 0.3 * z)))
     if bounds:
         assert a[0] == pytest.approx(1.0) and a[1] == pytest.approx(0.5)
         assert np.all(a[2:8] == 0.0)
     else:
         assert np.all(a[:8] == 0.0)
+
+
+def test_near_bound_part_is_the_smoothstep_of_the_distance_of_the_mean() -> None:
+    """The near-bound weight ``s(2 - 2 d / m0)`` with ``m0 = NEAR_BOUND_C h**(p + 1)``: on
+    constant elements (the modal indicator is 0 there) alpha_max for d <= m0 / 2, s(1/2) = 1/2
+    at d = 3 m0 / 4, 0 from d = m0 on, the same at either bound."""
+    case = P.column_case(mesh__nz=20, solver__order=1, solver__limiter="subcell")
+    semi = build_semidiscretisation(case)
+    m0 = subcell.NEAR_BOUND_C * semi.h**2
+    d = np.array([0.0, 0.25, 0.5, 0.75, 1.0, 2.0]) * m0
+    means = np.concatenate([d, 1.0 - d, [0.5] * 8])
+    U = np.outer(means, semi.tables.one)  # constant elements: the mode coefficients of 1
+    a = semi.subcell.alpha(U)
+    want = np.array([1.0, 1.0, 1.0, 0.5, 0.0, 0.0])
+    np.testing.assert_allclose(a[:6], want, atol=1e-12)
+    np.testing.assert_allclose(a[6:12], want, atol=1e-12)
+    assert np.all(a[12:] == 0.0)
 
 
 # ---------------------------------------------------------------------------- shocked columns
@@ -123,11 +145,12 @@ def test_higher_order_is_at_least_as_accurate_as_p1_on_shocked_columns(kind, k, 
 # ---------------------------------------------------------------------------- smooth column
 
 
-@pytest.mark.parametrize("p", [2, 3])
+@pytest.mark.parametrize("p", [1, 2, 3])
 def test_smooth_column_keeps_order_p_plus_1(p: int) -> None:
     """The smooth column of ``problems.smooth_run`` with subcell: observed order between the
-    two finest meshes above p + 0.5 (measured 3.35 at p = 2, 4.94 at p = 3, as with the bounds
-    limiter alone), and no element blended on the finest mesh."""
+    two finest meshes above p + 0.5 (measured 2.22, 3.19, 4.83 at p = 1, 2, 3; 2.16, 3.35, 4.94
+    with the bounds limiter alone), and on the finest mesh no element blended but those the
+    near-bound part makes FV (means within m0 of 0 or 1)."""
     _, meshes, cfl = P.SMOOTH_SEQUENCES[p]
     errs = []
     for nz in meshes:
@@ -147,7 +170,8 @@ def test_smooth_column_keeps_order_p_plus_1(p: int) -> None:
         errs.append(P.l1_error_column(res, P.smooth_exact))
     orders = P.observed_orders(1.0 / np.array(meshes), errs)
     assert orders[-1] > p + 0.5, (errs, orders)
-    assert np.all(semi.subcell.alpha(st.U) == 0.0)
+    blend = semi.subcell
+    assert np.all(blend.alpha(st.U)[blend.near_bound(st.U) == 0.0] == 0.0)
 
 
 # ---------------------------------------------------------------------------- sections
@@ -167,18 +191,19 @@ def test_section_reaches_its_steady_state_and_p3_beats_p1() -> None:
     assert errs[3] <= P.section_error(1, "venkat")[1], errs
 
 
-def test_section_80x40_p2_reaches_its_steady_state_with_the_bounds_part(monkeypatch) -> None:
-    """Figure 2(a) with basal slip on 80 x 40 at p = 2, time stepping from the fill: with the
-    bounds part of the weight (``subcell.BOUNDS``, off by default: it costs the smooth column
-    its order at p = 3) the run stops at steady_tol = 1e-8 (without it the residual stalls at
-    2e-5 to 7e-5 in an element that the bounds limiter clips), in [0, 1], conservative, and at
-    least as accurate as venkat p = 1 on the same mesh (measured L1 1.22e-2 against
-    1.24e-2)."""
-    monkeypatch.setattr(subcell, "BOUNDS", True)
-    res, e = P.section_error(2, "subcell", "transient", 80, 40)
-    assert res.summary["steady"], res.summary["steady_rate"]
-    _in_bounds_and_conservative(res.summary)
-    assert e <= 1.24e-2, e
+def test_section_80x40_reaches_its_steady_state_at_p1_and_p2() -> None:
+    """Figure 2(a) with basal slip on 80 x 40, time stepping from the fill: with the near-bound
+    part of the weight p = 1 and p = 2 stop at steady_tol = 1e-8 (without it the residual
+    stalls at 8e-7 and 7e-6 in an almost pure element that the bounds limiter clips; measured
+    t = 1.96 and 1.98), in [0, 1], conservative; p = 2 is more accurate than p = 1 and than
+    venkat p = 1 on the same mesh (measured L1 1.10e-2 against 1.36e-2 and 1.24e-2, the
+    latter from ``benchmarks/subcell_compare.py``)."""
+    errs = {}
+    for p in (1, 2):
+        res, errs[p] = P.section_error(p, "subcell", "transient", 80, 40)
+        assert res.summary["steady"], (p, res.summary["steady_rate"])
+        _in_bounds_and_conservative(res.summary)
+    assert errs[2] <= errs[1] and errs[2] <= 1.24e-2, errs
 
 
 def test_marching_steady_mode_gains_from_subcell() -> None:

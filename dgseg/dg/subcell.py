@@ -51,6 +51,23 @@ measured (``docs/numerics.md``, "Sub-cell shock capturing"):
   Evaluated at the check points of the bounds limiter, the section stalled already on 20 x 10
   at p = 2, 3; at the Lobatto nodes (where the FV values are in bounds) p = 1 stalled on every
   mesh from 28 x 20 (8.5e-6 .. 7.5e-6 on 80 x 40) and p = 2 on 40 x 20 and 80 x 40 (2e-8, 8e-8).
+* a near-bound part, on by default: ``alpha >= s(2 - 2 d / m0)``, d = min(m, 1 - m) the distance
+  of the element's mean m from the nearer bound, ``m0 = NEAR_BOUND_C h**(p + 1)`` (h the
+  element's width in z, or in psi in the march) and s the C^1 smoothstep: 1 for d <= m0 / 2, 0
+  from d = m0 on.  An element whose mean lies within the DG error scale of a bound is where the
+  polynomial undershoots and the bounds limiter clips; there the sub-cell FV update stays in
+  bounds by itself, so nothing is clipped, and the weight is a smooth function of the mean alone,
+  which moves only by conservative fluxes (the rho of the bounds part above is a function of the
+  polynomial's minimum, and its slope in U is 1 / room).  With it the 80 x 40 section reaches
+  steady_tol at p = 1 (t = 1.96) and p = 2 (t = 1.98), which it did not.  Its cost on smooth
+  data is at most of order h m0 = h**(p + 2) (an exponential tail below m0 holds mass of order
+  m0 and FV's error there is of order h per unit of it): on the smooth column the L1 errors on
+  the finest meshes grow from 1.30e-5 to 2.54e-5 (p = 1), 1.31e-6 to 2.17e-6 (p = 2) and
+  5.17e-8 to 5.41e-8 (p = 3), the observed orders stay above p + 0.5 (2.22, 3.19, 4.83).
+  ``NEAR_BOUND_C = 4`` is gentler there but leaves the p = 2 section on 80 x 40 stalled (2e-7)
+  and makes p = 3 on 20 x 10 oscillate (2.5e-3); 16 converges on every mesh p = 1, 2 were run
+  on (20 x 10, 40 x 20, 80 x 40) and keeps p = 3 as it was (steady on 20 x 10 and 80 x 40; on
+  40 x 20 p = 3 stalls at 1e-4 with and without it).
 
 Conservation for any alpha: the FV fluxes at an element face are the Godunov fluxes of the
 element traces, the values the DG face term integrates.  In 1-D a face is a point and the
@@ -100,6 +117,9 @@ BOUNDS_R0 = 0.5
 BOUNDS_ROOM = 1e-6
 #: Default largest blending weight (``solver.subcell_alpha_max``): pure FV in a shocked element.
 ALPHA_MAX = 1.0
+#: The near-bound part of the weight: FV where the element's mean is within
+#: ``NEAR_BOUND_C h**(p + 1)`` of 0 or 1 (module docstring; 0 switches it off).
+NEAR_BOUND_C = 16.0
 
 Semi = Column1D | Section2D | PsiMarch1D
 
@@ -145,6 +165,7 @@ class SubcellBlend:
         else:
             self._prepare_1d(semi, st, inner)
         self.last_alpha: Array | None = None
+        self.near_c = NEAR_BOUND_C
         # the bounds part of the weight (``subcell_kernels._bounds_weight``), from p = 2 on
         self.r0 = BOUNDS_R0 if (BOUNDS and t.p >= 2) else 1.0
         self.room = BOUNDS_ROOM
@@ -167,6 +188,7 @@ class SubcellBlend:
         self.Sf = np.zeros(max(n - 1, 1))
         self.Sf[: n - 1] = _S_at(S, S_fn, faces)
         self._raw = np.empty(n)
+        self._hp = np.asarray(h, dtype=float) ** (semi.tables.p + 1)
 
     def _prepare_2d(self, semi: Section2D, st: SubcellTables, inner: Array) -> None:
         t = semi.tables
@@ -188,6 +210,7 @@ class SubcellBlend:
         self.west, self.gW, self.east, self.gE = kf[0], kf[1], kf[2], kf[3]
         self.seg = bool(semi.az > 0.0)
         self._raw = np.empty((nz, semi.nx))
+        self._hp = np.full((nz, 1), hz ** (t.p + 1))
 
     # ------------------------------------------------------------------ indicator
 
@@ -218,7 +241,17 @@ class SubcellBlend:
             sk.smooth_1d_kernel(raw, out)
         else:
             sk.smooth_2d_kernel(raw, out)
+        if self.near_c > 0.0:
+            out = np.maximum(out, self.near_bound(U))
         return out
+
+    def near_bound(self, U: Array) -> Array:
+        """The near-bound part of the weight (module docstring): ``s(2 - 2 d / m0)``, capped at
+        ``alpha_max``, per element."""
+        m = U @ self.cmean
+        d = np.minimum(m, 1.0 - m)
+        x = np.clip(2.0 - 2.0 * d / (self.near_c * self._hp), 0.0, 1.0)
+        return np.minimum(x * x * (3.0 - 2.0 * x), self.alpha_max)
 
     # ------------------------------------------------------------------ right-hand side
 
