@@ -116,12 +116,12 @@ def main() -> None:
     ap.add_argument("--only", choices=LIMITERS, default=None, help="re-measure one limiter")
     ap.add_argument("--bounds", action="store_true", help="the bounds part of the weight on")
     args = ap.parse_args()
-    name = "subcell_compare_bounds" if args.bounds else "subcell_compare"
+    result_name = "subcell_compare_bounds" if args.bounds else "subcell_compare"
     if args.bounds:
         subcell.BOUNDS = True
     C.set_threads(1)
     limiters = LIMITERS if args.only is None else (args.only,)
-    kept = _kept_rows(args, name) if args.only is not None else {}
+    kept = _kept_rows(args, result_name) if args.only is not None else {}
     warm_up(limiters)
     n_col = 50 if args.quick else 200
     ladder = [50, 100] if args.quick else [50, 100, 200, 400, 800]
@@ -157,7 +157,7 @@ def main() -> None:
         _print(name, rows)
     out.update(C.record())
     out["bounds"] = subcell.BOUNDS
-    path = C.write_json(name, out, args.outdir, args.quick)
+    path = C.write_json(result_name, out, args.outdir, args.quick)
     print(f"wrote {path}")
 
 
