@@ -1082,19 +1082,22 @@ CLAIMS: list[Claim] = [
     C(
         NUMERICS,
         "on 80 elements the L1 error is {} against {} without it at p = 2 and {} against {} at "
-        "p = 3, where the observed order between the two finest meshes falls from {} to {} "
-        "(weights up to {} on the finest mesh)",
+        "p = 3, where the observed order between the two finest meshes falls from {} to {}",
         V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=True].errors[3]", "{:.2e}"),
         V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
         V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=True].errors[3]", "{:.2e}"),
         V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
         V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].orders[2]", "{:.2f}"),
         V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=True].orders[2]", "{:.2f}"),
-        V(
-            "subcell_smooth.json",
-            "runs[p=3,limiter=subcell,bounds=True].alpha_max_finest",
-            "{:.2f}",
-        ),
+    ),
+    C(
+        NUMERICS,
+        "the finest-mesh errors are {} at p =\n  2 and {} at p = 3 against {} and {} without shock "
+        "capturing",
+        V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=2,limiter=bounds,bounds=False].errors[3]", "{:.2e}"),
+        V("subcell_smooth.json", "runs[p=3,limiter=bounds,bounds=False].errors[3]", "{:.2e}"),
     ),
     # README, Quick start
     C(

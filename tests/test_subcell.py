@@ -3,7 +3,8 @@
 Against exact solutions: at the same mesh p = 2 and p = 3 are at least as accurate as p = 1 on
 the shocked columns and the figure-2 section (both routes); phi stays in [0, 1] and the
 species-1 balance closes to 1e-12; the smooth column keeps order p + 1; a section, a Bagnold
-section and the x-marching steady mode reach their steady tolerance.
+section and the x-marching steady mode reach their steady tolerance, the 80 x 40 section at
+p = 1 and 2 too (the near-bound part of the weight).
 """
 
 from __future__ import annotations
