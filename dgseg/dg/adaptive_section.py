@@ -366,6 +366,18 @@ class AdaptiveSection2D:
         whole = np.concatenate([np.arange(3 * s * nf, (3 * s + 1) * nf) for s in range(4)])
         Tw = self._Tflat[whole]
         params, ext, Fext = kernels.FluxKernels.args(self.flux)
+        sides = (  # the west and east boundary faces: elements, upwind weights, ghosts, kind
+            c(self._west),
+            c(np.maximum(self._u_w, 0.0) * self._w_w),
+            c(np.minimum(self._u_w, 0.0) * self._w_w),
+            c(gw),
+            bc.west.code,
+            c(self._east),
+            c(np.maximum(self._u_e, 0.0) * self._w_e),
+            c(np.minimum(self._u_e, 0.0) * self._w_e),
+            c(ge),
+            bc.east.code,
+        )
         if t.nb == 1:  # adaptive_kernels.rhs_section_tree_p0: one value per face
             T0, L0 = float(self._Tflat[0, 0]), float((self._Tflat @ t.Minv)[0, 0])
             assert np.all(self._Tflat == T0), "p = 0: one constant basis function"
@@ -390,16 +402,7 @@ class AdaptiveSection2D:
                 c(am[hs].sum(axis=1)),
                 c(-Sface[hs]),
                 c(w[hs].sum(axis=1)),
-                c(self._west),
-                c(np.maximum(self._u_w, 0.0) * self._w_w),
-                c(np.minimum(self._u_w, 0.0) * self._w_w),
-                c(gw),
-                bc.west.code,
-                c(self._east),
-                c(np.maximum(self._u_e, 0.0) * self._w_e),
-                c(np.minimum(self._u_e, 0.0) * self._w_e),
-                c(ge),
-                bc.east.code,
+                *sides,
                 bool(self.az > 0.0),
                 params,
                 ext,
@@ -439,16 +442,7 @@ class AdaptiveSection2D:
             c(am[hang]),
             c(-Sface[hang]),
             c(w[hang]),
-            c(self._west),
-            c(np.maximum(self._u_w, 0.0) * self._w_w),
-            c(np.minimum(self._u_w, 0.0) * self._w_w),
-            c(gw),
-            bc.west.code,
-            c(self._east),
-            c(np.maximum(self._u_e, 0.0) * self._w_e),
-            c(np.minimum(self._u_e, 0.0) * self._w_e),
-            c(ge),
-            bc.east.code,
+            *sides,
             params,
             ext,
             Fext,
