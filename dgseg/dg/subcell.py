@@ -67,7 +67,11 @@ measured (``docs/numerics.md``, "Sub-cell shock capturing"):
   ``NEAR_BOUND_C = 4`` is gentler there but leaves the p = 2 section on 80 x 40 stalled (2e-7)
   and makes p = 3 on 20 x 10 oscillate (2.5e-3); 16 converges on every mesh p = 1, 2 were run
   on (20 x 10, 40 x 20, 80 x 40) and keeps p = 3 as it was (steady on 20 x 10 and 80 x 40; on
-  40 x 20 p = 3 stalls at 1e-4 with and without it).
+  40 x 20 p = 3 stalls at 1e-4 with and without it).  On the simple-shear section of
+  ``benchmarks/work_precision.py`` (no basal slip, 80 x 40) 16 leaves p = 2 oscillating
+  (residual 3.9e-4 at t = 20, 6.3e-4 without the part) and 64 lets it converge (t = 3.9), at
+  about 4x the smooth column's finest-mesh error at p = 2 (5.5e-6) and 5x at p = 1 (6.3e-5);
+  p = 3 there oscillates (residual 3e-3) with either: not the same cause.
 
 Conservation for any alpha: the FV fluxes at an element face are the Godunov fluxes of the
 element traces, the values the DG face term integrates.  In 1-D a face is a point and the
