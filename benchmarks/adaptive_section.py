@@ -8,9 +8,9 @@ steady state (tolerance 1e-8, at most t = 20); L1 error against the exact steady
 (``dgseg.exact``, the JSON's ``l1_error``).  ``levels = 0..4`` on a 10 x 5 coarse mesh beside
 uniform meshes of (10 x 5) 2^L elements (the finest elements of level L).  Each level runs
 adaptively twice: with the default ``[adapt] every = 2`` (``adaptive``) and with
-``every = EVERY`` (``adaptive_every``: the mesh is adapted 8x less often; the marks keep a band
-of one refined neighbour, so the shocks may leave the finest elements for some steps in the
-transient, but the steady state, and its error, are those of the default to ~1e-10).  Times
+``every = EVERY`` (``adaptive_every``: the mesh is adapted 8x less often, with the wider band
+of refined neighbours that ``AdaptiveSection2D.band_for`` gives for it; the steady state's
+error is that of the default, docs/numerics.md gives the difference).  Times
 are CPU seconds of the whole ``dgseg.run`` call (``time.process_time``: the machine is shared,
 wall time is not comparable between runs), the medians of ``repeats`` runs alternating the
 three; the first (compiling) run of each kind is discarded.
@@ -34,7 +34,8 @@ Both use the band of refined neighbours of ``AdaptiveSection2D.band_for`` (the s
 a wave can cross between adaptations), as every adaptive run here does.  Each runs also with
 mesh sequencing (``*_seq``: ``[adapt] sequence = true`` with its defaults, ``dg/sequencing.py``:
 the allowed level raised by one each time the run is steady on it, from level 0, the step that
-of the current level, one refined neighbour above level 0; adapted every ``SEQ_EVERY`` steps),
+of the current level, at most two refined neighbours above level 0 (``SEQUENCED_BAND``);
+adapted every ``SEQ_EVERY`` steps),
 alternating with the run without it at every repeat, and ``p0_seq_20x10``
 is p = 0 sequenced on a 20 x 10 base mesh at ``P0_20_LEVELS`` (the finest elements of 10 x 5
 with one level more).  Each is compared with the cheapest peer grid of ``PEER_MESHES`` (and
@@ -78,7 +79,7 @@ FAST = {
 }
 SEQ = dict(adapt__sequence=True)  # mesh sequencing with the defaults of dgseg.case
 #: ``[adapt] every`` of the sequenced rows: above the start level their shocks stand still and
-#: the band is one neighbour whatever ``every`` is (``dg/sequencing.py``), so they adapt as
+#: the band is at most two neighbours whatever ``every`` is (``dg/sequencing.py``), so they adapt as
 #: seldom as the p = 1 rows
 SEQ_EVERY = EVERY
 

@@ -381,7 +381,6 @@ class AdaptiveSection2D:
         if t.nb == 1:  # adaptive_kernels.rhs_section_tree_p0: one value per face
             T0, L0 = float(self._Tflat[0, 0]), float((self._Tflat @ t.Minv)[0, 0])
             assert np.all(self._Tflat == T0), "p = 0: one constant basis function"
-            hs = np.ascontiguousarray(hang)
             return (
                 np.empty(n),  # acc: the sum of the face fluxes of every element
                 T0,
@@ -395,13 +394,13 @@ class AdaptiveSection2D:
                 c(hi[cz]),
                 c(-Sface[cz]),
                 c(w[cz].sum(axis=1)),
-                c(lo[hs]),
-                c(hi[hs]),
-                c(axis[hs]),
-                c(ap[hs].sum(axis=1)),
-                c(am[hs].sum(axis=1)),
-                c(-Sface[hs]),
-                c(w[hs].sum(axis=1)),
+                c(lo[hang]),
+                c(hi[hang]),
+                c(axis[hang]),
+                c(ap[hang].sum(axis=1)),
+                c(am[hang].sum(axis=1)),
+                c(-Sface[hang]),
+                c(w[hang].sum(axis=1)),
                 *sides,
                 bool(self.az > 0.0),
                 params,
