@@ -208,3 +208,25 @@ def test_paraview_reads_particle_snapshots(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     n = sum(res["n_particles"].values())
     assert f"3 time steps, {n} points" in proc.stdout
+
+
+def test_an_xdmf_file_exists_only_once_it_holds_a_step(tmp_path):
+    """A run stopped between opening its outputs and saving step 0 leaves no XDMF file rather
+    than an empty Temporal collection, which meshio refuses ("Couldn't find the mesh grid");
+    once a step is written the series reads back, and truncating it to no step removes it
+    again.  The same holds for particle snapshots."""
+    from dgseg.io.xdmf import ParticleSeriesWriter, XdmfSeriesWriter
+
+    pts = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
+    w = XdmfSeriesWriter(tmp_path, "s", pts, np.array([[0, 1, 2, 3]]))
+    assert (tmp_path / "s.h5").exists() and not (tmp_path / "s.xdmf").exists()
+    w.write_step(0.5, {"phi": np.arange(4.0)})
+    _, _, times, data = read_series(tmp_path / "s.xdmf")
+    assert times == [0.5] and np.array_equal(data[0]["phi"], np.arange(4.0))
+    w.truncate(0)
+    assert not (tmp_path / "s.xdmf").exists()
+
+    p = ParticleSeriesWriter(tmp_path / "p.h5", tmp_path / "p.xdmf", ("time",))
+    assert not (tmp_path / "p.xdmf").exists()
+    p.snapshot(0.0, pts, np.ones(4), np.zeros(4), np.zeros((4, 3)))
+    assert (tmp_path / "p.xdmf").read_text().count("<Time ") == 1

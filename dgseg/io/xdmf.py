@@ -20,7 +20,8 @@ only (its ``read_data(k)`` gives the fields of step k on its own mesh), so
 
 Nothing is lost, and nothing is left half-written: a step is appended to a copy of the HDF5
 file (``NAME.h5.tmp``), which is flushed to disk and then renamed over ``NAME.h5``; the XDMF file
-is rewritten the same way afterwards.  So at every instant ``NAME.h5`` is a complete, closed
+is rewritten the same way afterwards (it appears with the first step: an empty Temporal
+collection is not a series meshio reads).  So at every instant ``NAME.h5`` is a complete, closed
 HDF5 file, and ``NAME.xdmf`` lists only steps it holds: a kill -9, a crash or a full disk in the
 middle of a write leaves the previous version.  HDF5 itself has no journal, which is why the
 file is never modified in place.  The copy costs O(file size) per step; past
@@ -237,6 +238,11 @@ class XdmfSeriesWriter(_AtomicH5):
             self._write_xdmf()
 
     def _write_xdmf(self) -> None:
+        if not self.steps:
+            # an empty Temporal collection is not a readable series (meshio refuses it): the
+            # XDMF file appears with the first step
+            self.xdmf_path.unlink(missing_ok=True)
+            return
         h5 = escape(self.h5_path.name)
         lines = [
             '<?xml version="1.0"?>',
@@ -363,6 +369,9 @@ class ParticleSeriesWriter(_AtomicH5):
             self.closed = True
 
     def _write_xdmf(self) -> None:
+        if not self.snap_times:
+            self.xdmf_path.unlink(missing_ok=True)  # as XdmfSeriesWriter: none until a snapshot
+            return
         h5 = escape(self.h5_path.name)
         n = self.npoints
 
