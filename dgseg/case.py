@@ -153,14 +153,15 @@ TABLES: dict[str, dict[str, Key]] = {
     "solver": {
         "order": Key("int", 1, lo=0, hi=3, doc="polynomial degree p"),
         "limiter": _choice(
-            "venkat",
+            "auto",
+            "auto",
             "none",
             "bounds",
             "tvb",
             "venkat",
             "subcell",
             "venkat_fused",
-            doc="see docs/numerics.md",
+            doc="auto: subcell (column, x-march), bounds (D > 0), else venkat; numerics.md",
         ),
         "tvb_M": Key("float", 0.0, lo=0.0, doc="TVB constant M (0: TVD minmod)"),
         "venkat_K": Key("float", 5.0, lo=0.0, doc="smooth limiter: eps^2 = (K h)^3"),
@@ -385,6 +386,7 @@ def validate(doc: dict[str, Any]) -> dict[str, Any]:
     if plot.get("figure") == "shock-lines" and (kind, scene) != ("exact", "xz"):
         raise CaseError("plot.figure", "shock-lines", "only for kind = 'exact', scene = 'xz'")
 
+    _resolve_limiter(data)
     _resolve_adapt(data)
     _resolve_solver_pairs(data)
     _resolve_flow(data)
@@ -406,6 +408,32 @@ def validate(doc: dict[str, Any]) -> dict[str, Any]:
 
 #: Integrators with an IMEX partner for ``flow.D > 0`` (``dgseg.dg.diffusion.IMEX_SCHEMES``).
 IMEX_INTEGRATORS = ("euler", "ssprk2", "ssprk3", "ck2n54")
+
+
+def _resolve_limiter(data: dict[str, Any]) -> None:
+    """``solver.limiter = "auto"`` (the default): ``subcell``, the sub-cell shock capturing of
+    ``dg/subcell.py``, for the column and the section's x-marching steady mode, on uniform
+    meshes with the Python stepper, no diffusion and the global step; ``bounds`` with diffusion
+    (a slope limiter biases the smooth layers); ``venkat`` everywhere else.
+
+    Why (``docs/numerics.md``, *Which limiter by default*): there ``subcell`` is more accurate
+    than ``venkat`` at every p measured, and p = 2 and 3 beat p = 1 on the same mesh; on the
+    time-stepped section it does not yet reach every steady state at p >= 2 (the simple-shear
+    section oscillates), which ``venkat`` does.  The resolved name is what the run uses and
+    what its JSON records."""
+    solver = data.get("solver")
+    if solver is None or solver["limiter"] != "auto":
+        return
+    time_stepped_section = data["scene"] == "xz" and data["time"]["mode"] == "transient"
+    runs = (
+        not time_stepped_section
+        and data["mesh"].get("levels", 0) == 0
+        and solver.get("stepper", "python") == "python"
+        and data.get("flow", {}).get("D", 0.0) == 0.0
+        and solver["dt"] == "global"
+    )
+    diffusive = data.get("flow", {}).get("D", 0.0) > 0.0
+    solver["limiter"] = "subcell" if runs else "bounds" if diffusive else "venkat"
 
 
 def _resolve_solver_pairs(data: dict[str, Any]) -> None:

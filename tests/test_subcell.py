@@ -126,8 +126,9 @@ def test_near_bound_part_is_the_smoothstep_of_the_distance_of_the_mean() -> None
     ids=["small-k", "large-k", "graded-fan"],
 )
 def test_higher_order_is_at_least_as_accurate_as_p1_on_shocked_columns(kind, k, phi, t) -> None:
-    """On 100 elements p = 2 and p = 3 with subcell have an L1 error at most that of p = 1, with
-    subcell and with the smooth limiter (the old default, under which p = 2, 3 lost to p = 1).
+    """On 100 elements p = 2 and p = 3 with the default limiter (``auto``, which is subcell on
+    the column) have an L1 error at most that of p = 1, with subcell and with the smooth limiter
+    (the old default, under which p = 2, 3 lost to p = 1).
     The uniform columns are compared at half the time the two shocks take to meet.
 
     Measured (L1, venkat p = 1; subcell p = 1, 2, 3): small k 6.9e-3; 5.8e-3, 4.0e-3, 4.0e-3;
@@ -136,7 +137,8 @@ def test_higher_order_is_at_least_as_accurate_as_p1_on_shocked_columns(kind, k, 
     e1_venkat = P.column_error(kind, k, phi, t, 100, 1, "venkat")[1]
     errs = {}
     for p in (1, 2, 3):
-        res, errs[p] = P.column_error(kind, k, phi, t, 100, p, "subcell")
+        res, errs[p] = P.column_error(kind, k, phi, t, 100, p, "auto")
+        assert res.case.solver.limiter == "subcell"
         _in_bounds_and_conservative(res.summary)
     for p in (2, 3):
         assert errs[p] <= errs[1], errs
@@ -208,12 +210,13 @@ def test_section_80x40_reaches_its_steady_state_at_p1_and_p2() -> None:
 
 
 def test_marching_steady_mode_gains_from_subcell() -> None:
-    """The x-marching steady mode (``time.mode = "steady"``, ``PsiMarch1D``) with subcell on
-    20 x 10: p = 2 and p = 3 at most the error of p = 1 with the smooth limiter (measured
-    3.1e-2, 2.3e-2 against 3.3e-2), in bounds."""
+    """The x-marching steady mode (``time.mode = "steady"``, ``PsiMarch1D``) with the default
+    limiter (``auto``: subcell there) on 20 x 10: p = 2 and p = 3 at most the error of p = 1
+    with the smooth limiter (measured 3.1e-2, 2.3e-2 against 3.3e-2), in bounds."""
     e1 = P.section_error(1, "venkat", "steady")[1]
     for p in (2, 3):
-        res, e = P.section_error(p, "subcell", "steady")
+        res, e = P.section_error(p, "auto", "steady")
+        assert res.case.solver.limiter == "subcell"
         assert e <= e1, (p, e, e1)
         assert res.summary["phi_min"] >= -1e-13 and res.summary["phi_max"] <= 1 + 1e-13
 
@@ -264,3 +267,29 @@ def test_blended_rhs_is_the_same_on_both_backends_and_conserves(scene: str) -> N
     assert rate == pytest.approx(rate_np, abs=1e-13)
     dmass = (mass(semi, U + 1e-6 * out) - mass(semi, U)) / 1e-6
     assert dmass == pytest.approx(rate, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "changes, expected",
+    [
+        ({}, "subcell"),  # the column
+        ({"scene": "xz", "time.mode": "steady"}, "subcell"),  # the x-marching steady mode
+        ({"scene": "xz"}, "venkat"),  # the time-stepped section: steady states at p >= 2
+        ({"mesh.levels": 2}, "venkat"),  # adapted meshes have no blend yet
+        ({"scene": "xz", "solver.stepper": "compiled"}, "venkat"),
+        ({"flow.D": 1e-3}, "bounds"),  # diffusion: a slope limiter biases the layers
+        ({"solver.dt": "local"}, "venkat"),
+        ({"solver.limiter": "bounds"}, "bounds"),  # a given limiter is kept
+    ],
+)
+def test_default_limiter_is_subcell_where_it_was_measured_to_win(changes, expected) -> None:
+    """``solver.limiter = "auto"`` (the default, docs/numerics.md *Which limiter by default*)
+    resolves by scene and mode, and the resolved name is what the case (and its JSON) holds."""
+    raw = P.column_case().data["_input"]
+    raw["solver"].pop("limiter", None)
+    if "scene" in changes:
+        raw = P.section_case().data["_input"]
+        raw["solver"].pop("limiter", None)
+    case = dgseg.Case.from_dict(raw).replace({k: v for k, v in changes.items() if k != "scene"})
+    assert case.solver.limiter == expected
+    assert case.to_dict()["solver"]["limiter"] == expected

@@ -22,8 +22,9 @@
   comes out beyond [0, 1], its defect is added back along the constant: the mean is the one it
   had (to an ulp of the defect), inside [0, 1].  Every other element keeps the bits it had
   before this fix (a mean inside [0, 1] may still move by an ulp, without a bias that matters).
-* ``venkat`` (the default of ``solver.limiter``): the smooth slope limiter of Venkatakrishnan
-  (1995), followed by ``bounds``; see "The smooth limiter" below for why it is the default.
+* ``venkat`` (what ``solver.limiter = "auto"`` gives the time-stepped section,
+  ``case._resolve_limiter``): the smooth slope limiter of Venkatakrishnan (1995), followed by
+  ``bounds``; see "The smooth limiter" below for why it is the default there.
 
 * ``venkat_fused``: ``venkat`` with the smooth limiter and ``bounds`` fused into one pass over
   the section (``venkat_bounds_limiter_2d``), which skips the work the flat parts of a
