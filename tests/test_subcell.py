@@ -126,9 +126,9 @@ def test_near_bound_part_is_the_smoothstep_of_the_distance_of_the_mean() -> None
     ids=["small-k", "large-k", "graded-fan"],
 )
 def test_higher_order_is_at_least_as_accurate_as_p1_on_shocked_columns(kind, k, phi, t) -> None:
-    """On 100 elements p = 2 and p = 3 with the default limiter (``auto``, which is subcell on
-    the column) have an L1 error at most that of p = 1, with subcell and with the smooth limiter
-    (the old default, under which p = 2, 3 lost to p = 1).
+    """On 100 elements p = 2 and p = 3 with subcell (what the default ``auto`` gives there) have
+    an L1 error at most that of p = 1, with subcell and with the smooth limiter (the default at
+    p = 1, and the old default at every p, under which p = 2, 3 lost to p = 1).
     The uniform columns are compared at half the time the two shocks take to meet.
 
     Measured (L1, venkat p = 1; subcell p = 1, 2, 3): small k 6.9e-3; 5.8e-3, 4.0e-3, 4.0e-3;
@@ -137,7 +137,7 @@ def test_higher_order_is_at_least_as_accurate_as_p1_on_shocked_columns(kind, k, 
     e1_venkat = P.column_error(kind, k, phi, t, 100, 1, "venkat")[1]
     errs = {}
     for p in (1, 2, 3):
-        res, errs[p] = P.column_error(kind, k, phi, t, 100, p, "auto")
+        res, errs[p] = P.column_error(kind, k, phi, t, 100, p, "subcell" if p == 1 else "auto")
         assert res.case.solver.limiter == "subcell"
         _in_bounds_and_conservative(res.summary)
     for p in (2, 3):
@@ -273,6 +273,7 @@ def test_blended_rhs_is_the_same_on_both_backends_and_conserves(scene: str) -> N
     "changes, expected",
     [
         ({}, "subcell"),  # the column
+        ({"solver.order": 1}, "venkat"),  # within 10 %, and the compiled column loop
         ({"scene": "xz", "time.mode": "steady"}, "subcell"),  # the x-marching steady mode
         ({"scene": "xz"}, "venkat"),  # the time-stepped section: steady states at p >= 2
         ({"mesh.levels": 2}, "venkat"),  # adapted meshes have no blend yet
@@ -290,6 +291,7 @@ def test_default_limiter_is_subcell_where_it_was_measured_to_win(changes, expect
     if "scene" in changes:
         raw = P.section_case().data["_input"]
         raw["solver"].pop("limiter", None)
-    case = dgseg.Case.from_dict(raw).replace({k: v for k, v in changes.items() if k != "scene"})
+    changes = {"solver.order": 2} | {k: v for k, v in changes.items() if k != "scene"}
+    case = dgseg.Case.from_dict(raw).replace(changes)
     assert case.solver.limiter == expected
     assert case.to_dict()["solver"]["limiter"] == expected
