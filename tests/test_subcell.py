@@ -198,9 +198,9 @@ def test_section_80x40_reaches_its_steady_state_at_p1_and_p2() -> None:
     """Figure 2(a) with basal slip on 80 x 40, time stepping from the fill: with the near-bound
     part of the weight p = 1 and p = 2 stop at steady_tol = 1e-8 (without it the residual
     stalls at 8e-7 and 7e-6 in an almost pure element that the bounds limiter clips; measured
-    t = 1.96 and 1.98), in [0, 1], conservative; p = 2 is more accurate than p = 1 and than
-    venkat p = 1 on the same mesh (measured L1 1.10e-2 against 1.36e-2 and 1.24e-2, the
-    latter from ``benchmarks/subcell_compare.py``)."""
+    t = 1.96 and 2.00), in [0, 1], conservative; p = 2 is more accurate than p = 1 and than
+    venkat p = 1 on the same mesh (measured L1 1.22e-2, with the section's bounds part,
+    against 1.36e-2 and 1.235e-2, the latter from ``benchmarks/subcell_compare.py``)."""
     errs = {}
     for p in (1, 2):
         res, errs[p] = P.section_error(p, "subcell", "transient", 80, 40)
@@ -275,7 +275,8 @@ def test_blended_rhs_is_the_same_on_both_backends_and_conserves(scene: str) -> N
         ({}, "subcell"),  # the column
         ({"solver.order": 1}, "venkat"),  # within 10 %, and the compiled column loop
         ({"scene": "xz", "time.mode": "steady"}, "subcell"),  # the x-marching steady mode
-        ({"scene": "xz"}, "venkat"),  # the time-stepped section: steady states at p >= 2
+        ({"scene": "xz"}, "subcell"),  # the time-stepped section
+        ({"scene": "xz", "solver.order": 1}, "venkat"),
         ({"mesh.levels": 2}, "venkat"),  # adapted meshes have no blend yet
         ({"scene": "xz", "solver.stepper": "compiled"}, "venkat"),
         ({"flow.D": 1e-3}, "bounds"),  # diffusion: a slope limiter biases the layers
@@ -295,3 +296,30 @@ def test_default_limiter_is_subcell_where_it_was_measured_to_win(changes, expect
     case = dgseg.Case.from_dict(raw).replace(changes)
     assert case.solver.limiter == expected
     assert case.to_dict()["solver"]["limiter"] == expected
+
+
+@pytest.mark.parametrize(
+    "name, p, nx, nz, venkat_p1",
+    [("simple-shear", 2, 80, 40, 1.005e-2), ("basal-slip", 3, 40, 20, 1.971e-2)],
+)
+def test_default_reaches_the_sections_steady_states_at_p_ge_2(name, p, nx, nz, venkat_p1) -> None:
+    """The two sections where the blend without its bounds part did not reach a steady state
+    (simple shear, the work-precision section, p = 2 on 80 x 40: a residual of 3.9e-4 at
+    t = 20; basal slip, p = 3 on 40 x 20: 1.1e-4) stop at steady_tol = 1e-8 with the default
+    limiter (subcell with the section's bounds part, ``subcell.BOUNDS_SECTION``), in [0, 1]
+    and conservative, within 5 % of venkat p = 1 on the same mesh or below it (measured:
+    1.045e-2 against 1.005e-2 at t = 2.03; 1.70e-2 against 1.97e-2 at t = 2.16)."""
+    if name == "simple-shear":
+        case = P.section_case().replace(
+            {"mesh.nx": nx, "mesh.nz": nz, "solver.order": p, "solver.limiter": "auto"}
+            | {"time.end": 20.0}
+            | {"time.steady_tol": 1e-8, "output.every": 20.0}
+        )
+        res = dgseg.run(case, write=False, quiet=True)
+        err = P.l1_error_section(case, res)
+    else:
+        res, err = P.section_error(p, "auto", "transient", nx, nz)
+    assert res.case.solver.limiter == "subcell"
+    assert res.summary["steady"], res.summary["steady_rate"]
+    _in_bounds_and_conservative(res.summary)
+    assert err <= 1.05 * venkat_p1, err

@@ -111,9 +111,13 @@ Array = np.ndarray
 ALPHA_MIN = 1e-3
 #: Exponent of the logistic in ln E, ``alpha = 1 / (1 + (T / E)**HILL)`` (module docstring).
 HILL = 2.0
-#: The bounds part of the weight is off: it lets the 80 x 40 section reach its steady state at
-#: p = 2, but blends the smooth column's tails next to its pure layers (module docstring).
+#: The bounds part of the weight is off in 1-D (the column, the x-march): it blends the smooth
+#: column's tails next to its pure layers (module docstring).
 BOUNDS = False
+#: ... and on for the time-stepped section (``Section2D``) at p >= 2, where without it the
+#: steady states of the simple-shear section (p = 2, 3) and of the basal-slip one on 40 x 20
+#: (p = 3) are not reached (module docstring).
+BOUNDS_SECTION = True
 #: The bounds part of the weight starts where an element uses this share of its room to 0 or 1
 #: (``subcell_kernels._bounds_weight``; p >= 2 only, docs/numerics.md says why).
 BOUNDS_R0 = 0.5
@@ -170,8 +174,10 @@ class SubcellBlend:
             self._prepare_1d(semi, st, inner)
         self.last_alpha: Array | None = None
         self.near_c = NEAR_BOUND_C
-        # the bounds part of the weight (``subcell_kernels._bounds_weight``), from p = 2 on
-        self.r0 = BOUNDS_R0 if (BOUNDS and t.p >= 2) else 1.0
+        # the bounds part of the weight (``subcell_kernels._bounds_weight``), from p = 2 on:
+        # on the section always, elsewhere with BOUNDS
+        bounds = BOUNDS or (BOUNDS_SECTION and self.dim == 2)
+        self.r0 = BOUNDS_R0 if (bounds and t.p >= 2) else 1.0
         self.room = BOUNDS_ROOM
         self.Vc = c(t.Vc)
         self.cmean, self.cone = c(t.mean), c(t.one)
