@@ -86,3 +86,13 @@ def test_a_roundoff_excursion_is_not_blamed_on_the_time_step():
     large = check(np.array([0.5, 1.02]))
     assert "solver.cfl" in large
     assert check(np.array([0.0, 1.0])) == ""
+
+
+def test_above_the_stable_cfl_a_small_excess_is_blamed_on_the_time_step():
+    """At cfl > 1 an unstable step starts as small as a round-off drift (the stability matrix:
+    a mean at 1 + 2.1e-7 at step 5 of a p = 0 section at cfl 1.5), so there it is the step; and
+    the drift message suggests only limiters other than the one that drifted."""
+    excess = np.array([0.5, 1.0 + 2.1e-7])
+    assert "solver.cfl" in admissibility_check(lambda U: U, "venkat", cfl=1.5)(excess)
+    drift = admissibility_check(lambda U: U, "venkat", cfl=0.9)(excess)
+    assert "round-off" in drift and drift.endswith("solver.limiter = 'bounds'")

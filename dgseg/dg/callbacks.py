@@ -29,15 +29,20 @@ DIVERGED_HINT = "the time step is above the stable limit, reduce solver.cfl to 1
 ROUNDOFF_EXCESS = 1e-6
 
 
-def admissibility_check(means: Callable[[Array], Array], limiter: str) -> Callable[[Array], str]:
+def admissibility_check(
+    means: Callable[[Array], Array], limiter: str, cfl: float = 1.0
+) -> Callable[[Array], str]:
     """Divergence test after every step: NaN/Inf anywhere, or a cell mean far outside [0, 1].
 
     ``means(U)`` gives the cell means.  With a bounds limiter the means stay in [0, 1] below
     the stable CFL (Zhang & Shu 2010); the limiter clips means that leave it, which
     :class:`BalanceCallback` then sees as lost mass.  Without a limiter, means beyond [-1, 2]
-    can only come from an unstable step.
+    can only come from an unstable step.  A small excess (below ``ROUNDOFF_EXCESS``) is called
+    a round-off drift of the limiter only at ``cfl <= 1``: above the stable limit an unstable
+    step starts as small as that too (the stability matrix: 2e-7 at step 5 at cfl 1.5).
     """
     lo_ok, hi_ok = (-1.0, 2.0) if limiter == "none" else (-1e-10, 1.0 + 1e-10)
+    others = " or ".join(f"'{k}'" for k in ("venkat", "bounds") if k != limiter)
 
     def check(U: Array) -> str:
         if not np.all(np.isfinite(U)):
@@ -46,11 +51,11 @@ def admissibility_check(means: Callable[[Array], Array], limiter: str) -> Callab
         lo, hi = float(m.min()), float(m.max())
         if lo < lo_ok or hi > hi_ok:
             excess = max(-lo, hi - 1.0)
-            if excess < ROUNDOFF_EXCESS:  # an unstable step overshoots by far more
+            if excess < ROUNDOFF_EXCESS and cfl <= 1.0:  # an unstable step overshoots by more
                 return (
                     f"a cell mean left [0, 1] by {excess:.2g} (min {lo!r}, max {hi!r}): a "
                     f"round-off drift of the limiter {limiter!r} over many steps, not the time "
-                    "step; run with solver.limiter = 'venkat' or 'bounds'"
+                    f"step; run with solver.limiter = {others}"
                 )
             return f"a cell mean left [0, 1] (min {lo:.3g}, max {hi:.3g}): {DIVERGED_HINT}"
         return ""

@@ -189,7 +189,7 @@ def _integrate_march(
         limit,
         case.solver.integrator,
         callbacks,
-        admissible=admissibility_check(march.means, case.solver.limiter),
+        admissible=admissibility_check(march.means, case.solver.limiter, case.solver.cfl),
     )
     wall = time.perf_counter() - t0
     if len(rec.states) != n_stations:

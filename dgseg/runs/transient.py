@@ -223,7 +223,9 @@ def run_transient(
         callbacks.append(ProgressCallback(Progress(case.time.end, start=t0, bound=bound)))
     status = "completed"
     final: State | None = None
-    admissible = admissibility_check(lambda U: U @ semi.tables.mean, case.solver.limiter)
+    admissible = admissibility_check(
+        lambda U: U @ semi.tables.mean, case.solver.limiter, case.solver.cfl
+    )
     try:
         if semi.D > 0.0:  # diffusion implicit, the rest explicit (dg/diffusion.py)
             op = diffusion_operator(semi, semi.D, semi.D_of_z)
