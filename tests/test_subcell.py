@@ -198,8 +198,8 @@ def test_section_80x40_reaches_its_steady_state_at_p1_and_p2() -> None:
     """Figure 2(a) with basal slip on 80 x 40, time stepping from the fill: with the near-bound
     part of the weight p = 1 and p = 2 stop at steady_tol = 1e-8 (without it the residual
     stalls at 8e-7 and 7e-6 in an almost pure element that the bounds limiter clips; measured
-    t = 1.96 and 2.00), in [0, 1], conservative; p = 2 is more accurate than p = 1 and than
-    venkat p = 1 on the same mesh (measured L1 1.22e-2, with the section's bounds part,
+    t = 1.96 and 1.98), in [0, 1], conservative; p = 2 is more accurate than p = 1 and than
+    venkat p = 1 on the same mesh (measured L1 1.17e-2, with the section's bounds part,
     against 1.36e-2 and 1.235e-2, the latter from ``benchmarks/subcell_compare.py``)."""
     errs = {}
     for p in (1, 2):
@@ -307,8 +307,9 @@ def test_default_reaches_the_sections_steady_states_at_p_ge_2(name, p, nx, nz, v
     (simple shear, the work-precision section, p = 2 on 80 x 40: a residual of 3.9e-4 at
     t = 20; basal slip, p = 3 on 40 x 20: 1.1e-4) stop at steady_tol = 1e-8 with the default
     limiter (subcell with the section's bounds part, ``subcell.BOUNDS_SECTION``), in [0, 1]
-    and conservative, within 5 % of venkat p = 1 on the same mesh or below it (measured:
-    1.045e-2 against 1.005e-2 at t = 2.03; 1.70e-2 against 1.97e-2 at t = 2.16)."""
+    and conservative, at most the error of venkat p = 1 on the same mesh (measured: 9.98e-3
+    against 1.005e-2 at t = 1.99; 1.635e-2 against 1.971e-2 at t = 2.12; the 1 % allows for
+    the rounding of another CPU, not for a worse scheme)."""
     if name == "simple-shear":
         case = P.section_case().replace(
             {"mesh.nx": nx, "mesh.nz": nz, "solver.order": p, "solver.limiter": "auto"}
@@ -322,4 +323,4 @@ def test_default_reaches_the_sections_steady_states_at_p_ge_2(name, p, nx, nz, v
     assert res.case.solver.limiter == "subcell"
     assert res.summary["steady"], res.summary["steady_rate"]
     _in_bounds_and_conservative(res.summary)
-    assert err <= 1.05 * venkat_p1, err
+    assert err <= 1.01 * venkat_p1, err

@@ -122,6 +122,10 @@ BOUNDS = False
 #: steady states of the simple-shear section (p = 2, 3) and of the basal-slip one on 40 x 20
 #: (p = 3) are not reached (module docstring).
 BOUNDS_SECTION = True
+#: Where the section's bounds part starts: 0.7 against 0.5 leaves more of the shocked elements'
+#: DG and is more accurate on every section measured (simple shear 80 x 40, p = 2: 9.98e-3
+#: against 1.045e-2), all steady; 0.85 is not (p = 2 oscillates, 3.3e-5).
+BOUNDS_R0_SECTION = 0.7
 #: The bounds part of the weight starts where an element uses this share of its room to 0 or 1
 #: (``subcell_kernels._bounds_weight``; p >= 2 only, docs/numerics.md says why).
 BOUNDS_R0 = 0.5
@@ -180,8 +184,9 @@ class SubcellBlend:
         self.near_c = NEAR_BOUND_C
         # the bounds part of the weight (``subcell_kernels._bounds_weight``), from p = 2 on:
         # on the section always, elsewhere with BOUNDS
-        bounds = BOUNDS or (BOUNDS_SECTION and self.dim == 2)
-        self.r0 = BOUNDS_R0 if (bounds and t.p >= 2) else 1.0
+        section = BOUNDS_SECTION and self.dim == 2
+        r0 = BOUNDS_R0_SECTION if section else BOUNDS_R0
+        self.r0 = r0 if ((BOUNDS or section) and t.p >= 2) else 1.0
         self.room = BOUNDS_ROOM
         self.Vc = c(t.Vc)
         self.cmean, self.cone = c(t.mean), c(t.one)
