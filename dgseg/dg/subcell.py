@@ -38,7 +38,7 @@ measured (``docs/numerics.md``, "Sub-cell shock capturing"):
   bounds, so the bounds limiter need not clip it.  Without it the 80 x 40 section at p = 2 did
   not reach its steady state (a limit cycle of the DG update and the clipping in an almost pure
   element the modal indicator does not flag); with it the run is a smooth map there and stops
-  at steady_tol (L1 1.22e-2, t = 2.0; p = 3: 9.0e-3, t = 2.0).  Not at p = 1, where it makes
+  at steady_tol (L1 1.22e-2, t = 2.0; p = 3: 9.0e-3, t = 2.0; before the near-bound part).  Not at p = 1, where it makes
   the section oscillate (residual 1e-3).  It is off in 1-D (:data:`BOUNDS`) and on for the
   time-stepped section (:data:`BOUNDS_SECTION`): with the near-bound part below it is what
   lets the simple-shear section (80 x 40, p = 2, 3) and the basal-slip one (40 x 20, p = 3)
