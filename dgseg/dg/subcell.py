@@ -38,17 +38,17 @@ measured (``docs/numerics.md``, "Sub-cell shock capturing"):
   bounds, so the bounds limiter need not clip it.  Without it the 80 x 40 section at p = 2 did
   not reach its steady state (a limit cycle of the DG update and the clipping in an almost pure
   element the modal indicator does not flag); with it the run is a smooth map there and stops
-  at steady_tol (L1 1.22e-2, t = 2.0; p = 3: 9.0e-3, t = 2.0; before the near-bound part).  Not at p = 1, where it makes
-  the section oscillate (residual 1e-3).  It is off in 1-D (:data:`BOUNDS`) and on for the
-  time-stepped section (:data:`BOUNDS_SECTION`): with the near-bound part below it is what
-  lets the simple-shear section (80 x 40, p = 2, 3) and the basal-slip one (40 x 20, p = 3)
-  reach their steady states (docs/numerics.md, "Steady states of the time-stepped section").
-  Off in 1-D because it also blends the exponential tails of the smooth column next to its
-  pure layers (means 1e-7 .. 1e-2,
-  weights up to 0.23): at p = 3 on 10 .. 80 elements the L1 error was 5.4e-3 .. 2.4e-5 against
-  3.5e-4 .. 5.2e-8 without it (observed order 3.5 instead of 4.9).  Counting the room to the
-  bound as at least 0.1 restores the smooth column on the fine meshes (5.2e-8 on 80) but the
-  section stalls again (1.2e-5): the element that stalls it is that near a bound.
+  at steady_tol (L1 1.22e-2, t = 2.0; p = 3: 9.0e-3, t = 2.0; before the near-bound part).
+  Not at p = 1, where it makes the section oscillate (residual 1e-3).  It is off in 1-D
+  (:data:`BOUNDS`) and on for the time-stepped section (:data:`BOUNDS_SECTION`): with the
+  near-bound part below it is what lets the simple-shear section (80 x 40, p = 2, 3) and the
+  basal-slip one (40 x 20, p = 3) reach their steady states (docs/numerics.md, "Steady states of
+  the time-stepped section"). Off in 1-D because it also blends the exponential tails of the
+  smooth column next to its pure layers (means 1e-7 .. 1e-2, weights up to 0.23): at p = 3 on 10
+  .. 80 elements the L1 error was 5.4e-3 .. 2.4e-5 against 3.5e-4 .. 5.2e-8 without it (observed
+  order 3.5 instead of 4.9).  Counting the room to the bound as at least 0.1 restores the smooth
+  column on the fine meshes (5.2e-8 on 80) but the section stalls again (1.2e-5): the element
+  that stalls it is that near a bound.
   Rejected: raising alpha to the smallest weight that keeps the forward-Euler update in bounds
   (the IDP blending of Rueda-Ramirez, Pazner & Gassner 2022, per element): that weight jumps to
   1 wherever the FV value sits at a bound (a pure region) and its slope in U is O(1 / dt).
