@@ -161,7 +161,7 @@ TABLES: dict[str, dict[str, Key]] = {
             "venkat",
             "subcell",
             "venkat_fused",
-            doc="auto: subcell at p >= 2, bounds with D > 0, else venkat; numerics.md",
+            doc="auto: subcell (p >= 2, column, x-march), bounds (D > 0), else venkat",
         ),
         "tvb_M": Key("float", 0.0, lo=0.0, doc="TVB constant M (0: TVD minmod)"),
         "venkat_K": Key("float", 5.0, lo=0.0, doc="smooth limiter: eps^2 = (K h)^3"),
@@ -412,22 +412,27 @@ IMEX_INTEGRATORS = ("euler", "ssprk2", "ssprk3", "ck2n54")
 
 def _resolve_limiter(data: dict[str, Any]) -> None:
     """``solver.limiter = "auto"`` (the default): ``subcell``, the sub-cell shock capturing of
-    ``dg/subcell.py``, at p >= 2 on uniform meshes with the Python stepper, no diffusion and
-    the global step (the column, the time-stepped section, the x-marching steady mode);
-    ``bounds`` with diffusion (a slope limiter biases the smooth layers); ``venkat`` everywhere
-    else, p <= 1 among them.
+    ``dg/subcell.py``, at p >= 2 in the column and the section's x-marching steady mode with
+    the constant shear rate, on uniform meshes with the Python stepper, no diffusion and the
+    global step; ``bounds`` with diffusion (a slope limiter biases the smooth layers);
+    ``venkat`` everywhere else: p <= 1, the time-stepped section, the Bagnold shear rate.
 
-    Why (``docs/numerics.md``, *Which limiter by default*): at p >= 2 ``subcell`` is more
-    accurate than ``venkat`` on every shocked problem measured, 2-3x on the columns, and
-    reaches the section's steady states; at p = 1 the two are within 10 % and ``venkat``
-    runs in the compiled column loop, about 3x faster.  The resolved name is what the run
-    uses and what its JSON records."""
+    Why (``docs/numerics.md``, *Which limiter by default*): there ``subcell`` is 2-3x more
+    accurate than ``venkat`` at p >= 2 and makes p = 2, 3 beat p = 1; at p = 1 the two are
+    within 10 % and ``venkat`` runs in the compiled column loop, about 3x faster; on the
+    time-stepped section with the Bagnold shear rate (figure 2(e) at p = 2) ``subcell`` does
+    not reach the steady state that ``venkat`` reaches, and with the Bagnold rate there is no
+    exact solution to choose by.  The resolved name is what the run uses and what its JSON
+    records."""
     solver = data.get("solver")
     if solver is None or solver["limiter"] != "auto":
         return
+    time_stepped_section = data["scene"] == "xz" and data["time"]["mode"] == "transient"
     diffusive = data.get("flow", {}).get("D", 0.0) > 0.0
     runs = (
         solver["order"] >= 2
+        and not time_stepped_section
+        and data.get("flow", {}).get("shear_rate", "constant") == "constant"
         and data["mesh"].get("levels", 0) == 0
         and solver.get("stepper", "python") == "python"
         and not diffusive

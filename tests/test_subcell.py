@@ -275,8 +275,8 @@ def test_blended_rhs_is_the_same_on_both_backends_and_conserves(scene: str) -> N
         ({}, "subcell"),  # the column
         ({"solver.order": 1}, "venkat"),  # within 10 %, and the compiled column loop
         ({"scene": "xz", "time.mode": "steady"}, "subcell"),  # the x-marching steady mode
-        ({"scene": "xz"}, "subcell"),  # the time-stepped section
-        ({"scene": "xz", "solver.order": 1}, "venkat"),
+        ({"scene": "xz"}, "venkat"),  # the time-stepped section: figure 2(e) at p = 2
+        ({"case": "fig2e-steady"}, "venkat"),  # the Bagnold shear rate, x-march
         ({"mesh.levels": 2}, "venkat"),  # adapted meshes have no blend yet
         ({"scene": "xz", "solver.stepper": "compiled"}, "venkat"),
         ({"flow.D": 1e-3}, "bounds"),  # diffusion: a slope limiter biases the layers
@@ -292,7 +292,11 @@ def test_default_limiter_is_subcell_where_it_was_measured_to_win(changes, expect
     if "scene" in changes:
         raw = P.section_case().data["_input"]
         raw["solver"].pop("limiter", None)
-    changes = {"solver.order": 2} | {k: v for k, v in changes.items() if k != "scene"}
+    if "case" in changes:  # a shipped case without its limiter key
+        path = Path(__file__).parents[1] / "cases" / f"{changes['case']}.toml"
+        raw = dgseg.Case.from_toml(path).data["_input"]
+        raw["solver"].pop("limiter", None)
+    changes = {"solver.order": 2} | {k: v for k, v in changes.items() if k not in ("scene", "case")}
     case = dgseg.Case.from_dict(raw).replace(changes)
     assert case.solver.limiter == expected
     assert case.to_dict()["solver"]["limiter"] == expected
@@ -302,24 +306,24 @@ def test_default_limiter_is_subcell_where_it_was_measured_to_win(changes, expect
     "name, p, nx, nz, venkat_p1",
     [("simple-shear", 2, 80, 40, 1.005e-2), ("basal-slip", 3, 40, 20, 1.971e-2)],
 )
-def test_default_reaches_the_sections_steady_states_at_p_ge_2(name, p, nx, nz, venkat_p1) -> None:
+def test_subcell_reaches_the_sections_steady_states_at_p_ge_2(name, p, nx, nz, venkat_p1) -> None:
     """The two sections where the blend without its bounds part did not reach a steady state
     (simple shear, the work-precision section, p = 2 on 80 x 40: a residual of 3.9e-4 at
-    t = 20; basal slip, p = 3 on 40 x 20: 1.1e-4) stop at steady_tol = 1e-8 with the default
-    limiter (subcell with the section's bounds part, ``subcell.BOUNDS_SECTION``), in [0, 1]
+    t = 20; basal slip, p = 3 on 40 x 20: 1.1e-4) stop at steady_tol = 1e-8 with subcell and
+    the section's bounds part (``subcell.BOUNDS_SECTION``), in [0, 1]
     and conservative, at most the error of venkat p = 1 on the same mesh (measured: 9.98e-3
     against 1.005e-2 at t = 1.99; 1.635e-2 against 1.971e-2 at t = 2.12; the 1 % allows for
     the rounding of another CPU, not for a worse scheme)."""
     if name == "simple-shear":
         case = P.section_case().replace(
-            {"mesh.nx": nx, "mesh.nz": nz, "solver.order": p, "solver.limiter": "auto"}
+            {"mesh.nx": nx, "mesh.nz": nz, "solver.order": p, "solver.limiter": "subcell"}
             | {"time.end": 20.0}
             | {"time.steady_tol": 1e-8, "output.every": 20.0}
         )
         res = dgseg.run(case, write=False, quiet=True)
         err = P.l1_error_section(case, res)
     else:
-        res, err = P.section_error(p, "auto", "transient", nx, nz)
+        res, err = P.section_error(p, "subcell", "transient", nx, nz)
     assert res.case.solver.limiter == "subcell"
     assert res.summary["steady"], res.summary["steady_rate"]
     _in_bounds_and_conservative(res.summary)
