@@ -1078,26 +1078,31 @@ def _cost(name: str, which: str, key: str, fmt: str) -> Value:
     return V("adaptive_section_cost.json", lambda d: _cost_row(d, name)[which][key], fmt)
 
 
+def _smooth(p: int, limiter: str, bounds: bool, key: str, fmt: str) -> Value:
+    """``key`` (``errors[i]``, ``orders[i]``) of one run of ``subcell_smooth.json``."""
+    return V("subcell_smooth.json", f"runs[p={p},limiter={limiter},bounds={bounds}].{key}", fmt)
+
+
 CLAIMS: list[Claim] = [
     C(
         NUMERICS,
         "on 80 elements the L1 error is {} against {} without it at p = 2 and {} against {} at "
         "p = 3, where the observed order between the two finest meshes falls from {} to {}",
-        V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=True].errors[3]", "{:.2e}"),
-        V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
-        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=True].errors[3]", "{:.2e}"),
-        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
-        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].orders[2]", "{:.2f}"),
-        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=True].orders[2]", "{:.2f}"),
+        _smooth(2, "subcell", True, "errors[3]", "{:.2e}"),
+        _smooth(2, "subcell", False, "errors[3]", "{:.2e}"),
+        _smooth(3, "subcell", True, "errors[3]", "{:.2e}"),
+        _smooth(3, "subcell", False, "errors[3]", "{:.2e}"),
+        _smooth(3, "subcell", False, "orders[2]", "{:.2f}"),
+        _smooth(3, "subcell", True, "orders[2]", "{:.2f}"),
     ),
     C(
         NUMERICS,
         "the finest-mesh errors are {} at p =\n  2 and {} at p = 3 against {} and {} without shock "
         "capturing",
-        V("subcell_smooth.json", "runs[p=2,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
-        V("subcell_smooth.json", "runs[p=3,limiter=subcell,bounds=False].errors[3]", "{:.2e}"),
-        V("subcell_smooth.json", "runs[p=2,limiter=bounds,bounds=False].errors[3]", "{:.2e}"),
-        V("subcell_smooth.json", "runs[p=3,limiter=bounds,bounds=False].errors[3]", "{:.2e}"),
+        _smooth(2, "subcell", False, "errors[3]", "{:.2e}"),
+        _smooth(3, "subcell", False, "errors[3]", "{:.2e}"),
+        _smooth(2, "bounds", False, "errors[3]", "{:.2e}"),
+        _smooth(3, "bounds", False, "errors[3]", "{:.2e}"),
     ),
     # README, Quick start
     C(

@@ -269,35 +269,38 @@ def test_blended_rhs_is_the_same_on_both_backends_and_conserves(scene: str) -> N
     assert dmass == pytest.approx(rate, abs=1e-9)
 
 
+#: the cases the default is resolved on, without their limiter key
+DEFAULT_BASES = {
+    "column": lambda: P.column_case(),
+    "section": lambda: P.section_case(),
+    "fig2e-steady": lambda: dgseg.Case.from_toml(
+        Path(__file__).parents[1] / "cases" / "fig2e-steady.toml"
+    ),
+}
+
+
 @pytest.mark.parametrize(
-    "changes, expected",
+    "base, changes, expected",
     [
-        ({}, "subcell"),  # the column
-        ({"solver.order": 1}, "venkat"),  # within 10 %, and the compiled column loop
-        ({"scene": "xz", "time.mode": "steady"}, "subcell"),  # the x-marching steady mode
-        ({"scene": "xz"}, "venkat"),  # the time-stepped section: figure 2(e) at p = 2
-        ({"case": "fig2e-steady"}, "venkat"),  # the Bagnold shear rate, x-march
-        ({"mesh.levels": 2}, "venkat"),  # adapted meshes have no blend yet
-        ({"scene": "xz", "solver.stepper": "compiled"}, "venkat"),
-        ({"flow.D": 1e-3}, "bounds"),  # diffusion: a slope limiter biases the layers
-        ({"solver.dt": "local"}, "venkat"),
-        ({"solver.limiter": "bounds"}, "bounds"),  # a given limiter is kept
+        ("column", {}, "subcell"),
+        ("column", {"solver.order": 1}, "venkat"),  # within 10 %, and the compiled column loop
+        ("section", {"time.mode": "steady"}, "subcell"),  # the x-marching steady mode
+        ("section", {}, "venkat"),  # the time-stepped section: figure 2(e) at p = 2
+        ("fig2e-steady", {}, "venkat"),  # the Bagnold shear rate, x-march
+        ("column", {"mesh.levels": 2}, "venkat"),  # adapted meshes have no blend yet
+        ("section", {"solver.stepper": "compiled"}, "venkat"),
+        ("column", {"flow.D": 1e-3}, "bounds"),  # diffusion: a slope limiter biases the layers
+        ("column", {"solver.dt": "local"}, "venkat"),
+        ("column", {"solver.limiter": "bounds"}, "bounds"),  # a given limiter is kept
     ],
 )
-def test_default_limiter_is_subcell_where_it_was_measured_to_win(changes, expected) -> None:
+def test_default_limiter_is_subcell_where_it_was_measured_to_win(base, changes, expected) -> None:
     """``solver.limiter = "auto"`` (the default, docs/numerics.md *Which limiter by default*)
-    resolves by scene and mode, and the resolved name is what the case (and its JSON) holds."""
-    raw = P.column_case().data["_input"]
+    resolves by p, scene, mode and shear rate, and the resolved name is what the case (and its
+    JSON) holds.  Every case is at p = 2 unless the changes say otherwise."""
+    raw = DEFAULT_BASES[base]().data["_input"]
     raw["solver"].pop("limiter", None)
-    if "scene" in changes:
-        raw = P.section_case().data["_input"]
-        raw["solver"].pop("limiter", None)
-    if "case" in changes:  # a shipped case without its limiter key
-        path = Path(__file__).parents[1] / "cases" / f"{changes['case']}.toml"
-        raw = dgseg.Case.from_toml(path).data["_input"]
-        raw["solver"].pop("limiter", None)
-    changes = {"solver.order": 2} | {k: v for k, v in changes.items() if k not in ("scene", "case")}
-    case = dgseg.Case.from_dict(raw).replace(changes)
+    case = dgseg.Case.from_dict(raw).replace({"solver.order": 2} | changes)
     assert case.solver.limiter == expected
     assert case.to_dict()["solver"]["limiter"] == expected
 
